@@ -1,0 +1,33 @@
+# pourgen: `make demo` and `make test` each set everything up themselves on a fresh clone.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+TORCH := torch==2.13.0
+
+.PHONY: setup demo test bench lint clean
+
+setup: $(STAMP)
+
+# Torch goes first and pinned: an unpinned torch pulls a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet $(TORCH)
+	$(BIN)/pip install --quiet -e '.[sim,render,train,ray,dev]'
+	touch $(STAMP)
+
+demo: setup
+	$(BIN)/python -m pourgen.demo
+
+test: setup
+	$(BIN)/python -m pytest -q tests
+
+bench: setup
+	$(BIN)/python bench/run_all.py
+
+lint: setup
+	$(BIN)/ruff check pourgen train tests bench
+
+clean:
+	rm -rf $(VENV) out runs .pytest_cache
