@@ -1,0 +1,3 @@
+from pourgen.cli import main
+
+main()

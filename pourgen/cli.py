@@ -1,0 +1,268 @@
+"""The pourgen command line: one command per stage, each a thin wrapper over one library call.
+
+Bad input ends with a one-line ``pourgen: error: ...`` and exit code 2, never a traceback.
+Stage modules are imported inside their command, so ``pourgen --help`` needs none of
+taichi, GL, torch or ray.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from pourgen import __version__
+from pourgen.errors import StageUnavailable, UserError
+
+# Which extra installs the third-party modules a stage needs.
+_EXTRAS = {"taichi": "sim", "skimage": "sim", "trimesh": "sim", "scipy": "sim", "moderngl": "render",
+           "glcontext": "render", "cv2": "render", "imageio": "render", "torch": "train",
+           "matplotlib": "train", "ray": "ray"}
+
+
+def stage(module: str, attr: str):
+    """The library function ``module.attr``, or a StageUnavailable naming what to install."""
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing in ("pourgen", "train") or (exc.name or "").startswith(module.split(".")[0]):
+            raise StageUnavailable(f"{module} is not part of this pourgen version yet") from None
+        extra = _EXTRAS.get(missing, "sim,render,train")
+        raise StageUnavailable(
+            f"{module} needs the Python package {missing!r}: pip install 'pourgen[{extra}]'"
+        ) from None
+    return getattr(mod, attr)
+
+
+def _dir(path: str) -> Path:
+    return Path(path).expanduser()
+
+
+set_option = click.option(
+    "--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
+    help="Override one config value, typed and validated (repeatable).",
+)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="pourgen")
+def cli() -> None:
+    """pourgen: labelled datasets of liquid pours.
+
+    Simulate pours with a free-surface lattice-Boltzmann solver, render them headless
+    with the liquid fully transparent (seen only by refraction, reflection and
+    highlights) and exact amodal labels, and train detection and tracking baselines.
+    """
+
+
+@cli.command()
+@click.option("--json", "as_json", is_flag=True, help="Print a JSON list of objects instead of a table.")
+@click.option("--render-space", is_flag=True, help="Describe the render-variable space instead.")
+@click.option("--validation", is_flag=True, help="List the physics validation scenes instead.")
+def variants(as_json: bool, render_space: bool, validation: bool) -> None:
+    """List the 81 pour variants (pourer x target x fill x trajectory)."""
+    from pourgen import variants as v
+
+    if validation:
+        rows = [{"case": k, "description": d} for k, d in v.VALIDATION_CASES.items()]
+    elif render_space:
+        rows = [{"viewpoint": p.index, "azimuth_deg": p.azimuth_deg, "pitch": p.pitch,
+                 "pitch_deg": p.pitch_deg, "distance_m": p.distance_m,
+                 "paper": p.index in v.PAPER_VIEWPOINTS} for p in v.VIEWPOINTS]
+        if not as_json:
+            click.echo(f"{len(v.VIEWPOINTS)} viewpoints x {v.BACKGROUND_VIDEOS} videos x "
+                       f"{v.POURER_TEXTURES} x {v.TARGET_TEXTURES} textures x reflectivity "
+                       f"{dict(v.REFLECTIVITY)} x IOR {dict(v.IOR)} = {v.render_space_size(False)} "
+                       f"renders per simulation ({v.render_space_size()} with negatives)")
+    else:
+        rows = [x.as_dict() for x in v.VARIANTS]
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    keys = list(rows[0])
+    widths = [max(len(k), *(len(str(r[k])) for r in rows)) for k in keys]
+    click.echo("  ".join(k.ljust(w) for k, w in zip(keys, widths)))
+    for r in rows:
+        click.echo("  ".join(str(r[k]).ljust(w) for k, w in zip(keys, widths)))
+
+
+@cli.command()
+@click.argument("variant_ids", nargs=-1, required=True, metavar="VARIANT...")
+@click.option("-o", "--out", "out_dir", required=True, help="Folder for the SimulationRecords.")
+@click.option("--preset", type=click.Choice(["test", "quick", "paper"]), default="quick", show_default=True,
+              help="Grid resolution: quick (minutes per pour here) or paper (~29 cells across the cup).")
+@click.option("--duration", "duration_s", type=float, default=15.0, show_default=True, help="Simulated seconds.")
+@click.option("--arch", type=click.Choice(["auto", "cpu", "cuda", "vulkan"]), default="auto", show_default=True)
+@click.option("--checkpoint-every", type=int, default=30, show_default=True, help="Frames between checkpoints.")
+def simulate(variant_ids, out_dir, preset, duration_s, arch, checkpoint_every) -> None:
+    """Simulate pours (ids or patterns such as 'cup-*-f60-*' or 'all') to SimulationRecords.
+
+    Complete records are skipped; an interrupted one resumes from its last checkpoint.
+    """
+    from pourgen.config import SimConfig
+    from pourgen.variants import select_variants
+
+    SimConfig(preset=preset, duration_s=duration_s, arch=arch, checkpoint_every=checkpoint_every)
+    chosen = select_variants(variant_ids)
+    simulate_variant = stage("pourgen.sim.pour", "simulate_variant")
+    for variant in chosen:
+        path = simulate_variant(variant.id, _dir(out_dir), preset=preset, duration_s=duration_s,
+                                arch=arch, checkpoint_every=checkpoint_every)
+        click.echo(f"simulated {variant.id} -> {path}")
+
+
+@cli.command()
+@click.argument("sim_dirs", nargs=-1, required=True, metavar="SIM...")
+@click.option("-o", "--out", "out_dir", required=True, help="Folder for the RenderRecords.")
+@click.option("-n", "n", type=int, default=1, show_default=True, help="Sequences to render per simulation.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the render variables.")
+@click.option("--width", type=int, default=400, show_default=True)
+@click.option("--height", type=int, default=300, show_default=True)
+@click.option("--negative-share", type=float, default=0.0, show_default=True,
+              help="Share of sequences rendered without liquid.")
+@set_option
+def render(sim_dirs, out_dir, n, seed, width, height, negative_share, overrides) -> None:
+    """Render N sequences of each simulation with sampled render variables.
+
+    --set fixes a render variable, e.g. --set ior=1.33 --set reflectivity=none
+    --set viewpoint=3. The simulation records are only read, never changed.
+    """
+    from pourgen.config import RenderConfig, parse_override
+    from pourgen.records import SimulationRecord
+
+    RenderConfig(width=width, height=height, renders_per_sim=n, negative_share=negative_share)
+    fixed = dict((".".join(k), v) for k, v in map(parse_override, overrides))
+    for sim_dir in sim_dirs:
+        SimulationRecord.open(_dir(sim_dir))
+    render_simulation = stage("pourgen.render.sequence", "render_simulation")
+    for sim_dir in sim_dirs:
+        paths = render_simulation(_dir(sim_dir), _dir(out_dir), n=n, seed=seed, overrides=fixed,
+                                  width=width, height=height, negative_share=negative_share)
+        click.echo(f"rendered {len(paths)} sequence(s) of {sim_dir} -> {out_dir}")
+
+
+@cli.command()
+@click.argument("config", metavar="CONFIG")
+@click.option("-o", "--out", "out_dir", required=True, help="Dataset folder.")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--address", default=None, help="Ray cluster address (with --executor ray).")
+@click.option("--workers", type=int, default=None, help="Worker processes (default: the CPU cores).")
+@click.option("--retries", type=int, default=2, show_default=True, help="Retries of a failing job.")
+@set_option
+def generate(config, out_dir, executor, address, workers, retries, overrides) -> None:
+    """Generate a whole dataset from a config under scenes/: plan, simulate, render, index."""
+    from pourgen.config import DatasetConfig, load_config
+
+    cfg = load_config(DatasetConfig, _dir(config), overrides)
+    generate_dataset = stage("pourgen.pipeline.generate", "generate_dataset")
+    summary = generate_dataset(cfg, _dir(out_dir), executor=executor, address=address,
+                               workers=workers, retries=retries)
+    click.echo(summary.report())
+    if summary.failed:
+        sys.exit(1)
+
+
+@cli.group()
+def dataset() -> None:
+    """Inspect a generated dataset."""
+
+
+@dataset.command("stats")
+@click.argument("dataset_dir", metavar="DIR")
+@click.option("--thumbnails", default=None, help="Thumbnail grid PNG (default DIR/thumbnails.png).")
+def dataset_stats(dataset_dir, thumbnails) -> None:
+    """Counts, liquid-pixel fractions and a thumbnail grid of a dataset."""
+    stats = stage("pourgen.pipeline.stats", "dataset_stats")
+    result = stats(_dir(dataset_dir), Path(thumbnails) if thumbnails else None)
+    click.echo(json.dumps(result, indent=2))
+
+
+@cli.command()
+@click.option("--dataset", "dataset_dir", required=True, help="Dataset folder (with index.jsonl).")
+@click.option("--model", type=click.Choice(["cnn", "mfcnn", "lstm"]), required=True)
+@click.option("--task", type=click.Choice(["detection", "tracking"]), required=True)
+@click.option("--config", "config_path", default=None, help="Training config (train/configs/*.toml).")
+@click.option("-o", "--out", "out_dir", required=True, help="Run folder: checkpoints, logs.")
+@click.option("--resume", is_flag=True, help="Continue from the run folder's last checkpoint.")
+@set_option
+def train(dataset_dir, model, task, config_path, out_dir, resume, overrides) -> None:
+    """Train a detection or tracking network (cnn, mfcnn, lstm) on a dataset."""
+    from pourgen.config import parse_override
+
+    fixed = dict((".".join(k), v) for k, v in map(parse_override, overrides))
+    run_training = stage("train.loop", "train")
+    ckpt = run_training(config_path, _dir(dataset_dir), _dir(out_dir), model=model, task=task,
+                        overrides=fixed, resume=resume)
+    click.echo(f"checkpoint: {ckpt}")
+
+
+@cli.command()
+@click.argument("checkpoints", nargs=-1, required=True, metavar="CHECKPOINT...")
+@click.option("--dataset", "dataset_dir", required=True, help="Dataset folder (with index.jsonl).")
+@click.option("-o", "--out", "out_dir", required=True, help="Folder for PR curves, figures, metrics.json.")
+@click.option("--slack", "slack_max", type=int, default=10, show_default=True, help="Largest slack in pixels.")
+def evaluate(checkpoints, dataset_dir, out_dir, slack_max) -> None:
+    """Precision-recall with 0..k pixels of slack, per network, with plots."""
+    run_evaluation = stage("train.evaluate", "evaluate")
+    metrics = run_evaluation([Path(c) for c in checkpoints], _dir(dataset_dir), _dir(out_dir), slack_max=slack_max)
+    click.echo(json.dumps(metrics, indent=2))
+
+
+@cli.command()
+@click.argument("case", metavar="CASE")
+@click.option("-o", "--out", "out_dir", required=True, help="Folder for CSV files and plots.")
+@click.option("--size", type=click.Choice(["small", "full"]), default="small", show_default=True)
+@click.option("--arch", type=click.Choice(["auto", "cpu", "cuda", "vulkan"]), default="auto", show_default=True)
+def validate(case, out_dir, size, arch) -> None:
+    """Run a physics validation scene (see `pourgen variants --validation`)."""
+    from pourgen.variants import VALIDATION_CASES
+
+    if case not in VALIDATION_CASES:
+        raise UserError(f"unknown validation case {case!r}: one of {', '.join(VALIDATION_CASES)}")
+    run_case = stage("pourgen.sim.validate", "run_case")
+    figures = run_case(case, _dir(out_dir), size=size, arch=arch)
+    click.echo(json.dumps(figures, indent=2))
+
+
+@cli.command()
+@click.argument("record", metavar="RECORD")
+@click.option("-o", "--out", "out_file", required=True, help="Output video (.mp4) or contact sheet (.png).")
+def preview(record, out_file) -> None:
+    """A quick look at a record: shaded meshes of a simulation, or rgb beside labels of a render."""
+    from pourgen.records import read_meta
+
+    meta = read_meta(_dir(record))
+    if "render_id" in meta:
+        fn = stage("pourgen.render.sequence", "preview_render")
+    else:
+        fn = stage("pourgen.preview", "preview_simulation")
+    click.echo(f"wrote {fn(_dir(record), Path(out_file))}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the CLI, turning bad input into one line and exit code 2."""
+    try:
+        cli.main(args=argv, prog_name="pourgen", standalone_mode=False)
+    except UserError as exc:
+        click.echo(f"pourgen: error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        exc.show()  # usage errors (a bad option or argument) carry exit code 2
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        click.echo("interrupted: rerun the same command to resume", err=True)
+        sys.exit(130)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

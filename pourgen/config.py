@@ -1,0 +1,270 @@
+"""Stage configurations: frozen dataclasses loaded from TOML (or YAML) files and overrides.
+
+Each stage has one frozen dataclass (:class:`SimConfig`, :class:`RenderConfig`,
+:class:`DatasetConfig`); every field declares its type and what values are allowed, and
+is validated at construction. Files under ``scenes/`` hold values; ``--set
+section.key=value`` overrides them, typed by the field. Any problem (a file that is
+missing or does not parse, an unknown key, a wrong type, a value out of range) is a
+:class:`~pourgen.errors.UserError` whose one line names the key, the value and what is
+allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from pourgen.errors import UserError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def setting(default: Any, *, doc: str, choices: tuple | None = None, lo: float | None = None,
+            hi: float | None = None, lo_open: bool = False) -> Any:
+    """A config field: its default, what it means, and what values are allowed."""
+    meta = {"doc": doc, "choices": choices, "lo": lo, "hi": hi, "lo_open": lo_open}
+    if isinstance(default, (list, tuple)):
+        return field(default_factory=lambda: tuple(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _allowed(f: dataclasses.Field) -> str:
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(str(c) for c in m["choices"])
+    parts = []
+    if m.get("lo") is not None:
+        parts.append(f"{'>' if m.get('lo_open') else '>='} {m['lo']}")
+    if m.get("hi") is not None:
+        parts.append(f"<= {m['hi']}")
+    return " and ".join(parts) if parts else "any value"
+
+
+_TYPE_NAMES = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+
+
+def _coerce(value: Any, typ: Any, where: str) -> Any:
+    """``value`` as type ``typ`` (int, float, bool, str, tuple[str, ...]), or a UserError."""
+    origin = typing.get_origin(typ)
+    if origin is tuple:
+        (item_type, _ellipsis) = typing.get_args(typ)
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, (list, tuple)):
+            raise UserError(f"{where} = {value!r}: expected a list of {_TYPE_NAMES[item_type]}s")
+        return tuple(_coerce(v, item_type, where) for v in value)
+    if typ is bool:
+        if isinstance(value, bool):
+            return value
+        raise UserError(f"{where} = {value!r}: expected true or false")
+    if typ is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise UserError(f"{where} = {value!r}: expected an integer")
+    if typ is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise UserError(f"{where} = {value!r}: expected a number")
+    if typ is str:
+        if isinstance(value, str):
+            return value
+        raise UserError(f"{where} = {value!r}: expected a string")
+    raise TypeError(f"unsupported config type {typ!r}")  # a bug in a config class, not bad input
+
+
+def _check(obj: Any, section: str) -> None:
+    """Validate every field of the dataclass instance ``obj`` against its metadata."""
+    for f in dataclasses.fields(obj):
+        if not f.metadata:
+            continue
+        value = getattr(obj, f.name)
+        where = f"{section}.{f.name}" if section else f.name
+        m = f.metadata
+        items = value if isinstance(value, tuple) else (value,)
+        for item in items:
+            if m.get("choices") and item not in m["choices"]:
+                raise UserError(f"{where} = {item!r} is not allowed: {_allowed(f)}")
+            if m.get("lo") is not None and (item < m["lo"] or (m.get("lo_open") and item == m["lo"])):
+                raise UserError(f"{where} = {item!r} is out of range: must be {_allowed(f)}")
+            if m.get("hi") is not None and item > m["hi"]:
+                raise UserError(f"{where} = {item!r} is out of range: must be {_allowed(f)}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How to simulate a pour (SI units)."""
+
+    preset: str = setting("quick", doc="grid preset", choices=("test", "quick", "paper"))
+    duration_s: float = setting(15.0, doc="simulated time per pour", lo=0.0, hi=60.0, lo_open=True)
+    fps: int = setting(30, doc="frames written per simulated second", lo=1, hi=240)
+    arch: str = setting("auto", doc="Taichi backend", choices=("auto", "cpu", "cuda", "vulkan"))
+    checkpoint_every: int = setting(30, doc="frames between checkpoints", lo=1)
+
+    def __post_init__(self) -> None:
+        _check(self, "sim")
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """How to render sequences of a simulation."""
+
+    width: int = setting(400, doc="image width in pixels", lo=16, hi=4096)
+    height: int = setting(300, doc="image height in pixels", lo=16, hi=4096)
+    renders_per_sim: int = setting(2, doc="sequences rendered per simulation", lo=0)
+    negative_share: float = setting(0.5, doc="share of sequences rendered without liquid", lo=0.0, hi=1.0)
+    viewpoints: str = setting("all", doc="viewpoint subset", choices=("all", "paper"))
+    frame_stride: int = setting(1, doc="render every n-th simulation frame", lo=1)
+
+    def __post_init__(self) -> None:
+        _check(self, "render")
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """A whole dataset: which pours, how simulated, how many renders, one seed."""
+
+    name: str = setting("dataset", doc="dataset name")
+    seed: int = setting(0, doc="dataset seed; every job's seed derives from it", lo=0)
+    variants: tuple[str, ...] = setting(("all",), doc="variant ids or patterns (see `pourgen variants`)")
+    sim: SimConfig = field(default_factory=SimConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def __post_init__(self) -> None:
+        _check(self, "")
+        from pourgen.variants import select_variants
+
+        select_variants(self.variants)  # unknown ids fail here, before any work starts
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def from_mapping(cls: type, data: Mapping[str, Any], section: str = "") -> Any:
+    """Build the config dataclass ``cls`` from a nested mapping, rejecting unknown keys."""
+    if not isinstance(data, Mapping):
+        raise UserError(f"{section or 'config'} must be a table of keys, got {data!r}")
+    types = _field_types(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        where = f"{section}.{key}" if section else key
+        if key not in known:
+            raise UserError(f"unknown config key {where!r}: allowed keys are {', '.join(sorted(known))}")
+        typ = types[key]
+        if dataclasses.is_dataclass(typ):
+            kwargs[key] = from_mapping(typ, value, where)
+        else:
+            kwargs[key] = _coerce(value, typ, where)
+    return cls(**kwargs)
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """A config as plain JSON-able data (tuples become lists)."""
+    def plain(v: Any) -> Any:
+        if isinstance(v, tuple):
+            return [plain(x) for x in v]
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v
+
+    return plain(dataclasses.asdict(config))
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """The raw mapping in a TOML (or YAML) file; a UserError if missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"config file not found: {path}")
+    text = path.read_text(encoding="utf-8")
+    if path.suffix in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError:
+            raise UserError(f"{path}: YAML configs need PyYAML (pip install pyyaml), or use TOML") from None
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as exc:
+            raise UserError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise UserError(f"{path}: not valid TOML: {exc}") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{path}: expected a table of keys at the top level")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"section.key=value"`` as (["section", "key"], value); the value parsed as TOML
+    when it is a TOML literal (numbers, true/false, [lists], "strings"), else a bare string."""
+    if "=" not in text:
+        raise UserError(f"override {text!r} must look like section.key=value")
+    key, raw = text.split("=", 1)
+    parts = [p for p in key.strip().split(".")]
+    if not all(parts):
+        raise UserError(f"override {text!r}: key {key!r} is not a dotted name like render.width")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return parts, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
+    """A copy of the nested mapping ``data`` with each ``section.key=value`` applied."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = out
+        for part in parts[:-1]:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            elif not isinstance(child, dict):
+                raise UserError(f"override {text!r}: {part!r} is a value, not a section")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def load_config(cls: type, path: Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Any:
+    """Load ``cls`` from an optional file plus ``--set`` overrides, fully validated."""
+    data = read_config_file(path) if path is not None else {}
+    data = apply_overrides(data, overrides)
+    try:
+        return from_mapping(cls, data)
+    except UserError as exc:
+        if path is not None and not str(exc).startswith(str(path)):
+            raise UserError(f"{path}: {exc}") from None
+        raise
+
+
+def load_section(cls: type, section: str, overrides: list[str] | tuple[str, ...]) -> Any:
+    """A stage config from ``--set section.key=value`` overrides only (for single-stage commands)."""
+    data = apply_overrides({}, overrides)
+    extra = sorted(set(data) - {section})
+    if extra:
+        raise UserError(f"unknown config section {extra[0]!r} here: use {section}.KEY=VALUE")
+    return from_mapping(cls, data.get(section, {}), section)
+
+
+def describe(cls: type) -> list[tuple[str, str, str, str]]:
+    """(key, type, default, allowed) for every field: documentation for --help and README."""
+    rows = []
+    types = _field_types(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(types[f.name]):
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        rows.append((f.name, getattr(types[f.name], "__name__", str(types[f.name])), repr(default), _allowed(f)))
+    return rows

@@ -1,0 +1,16 @@
+"""Errors a user can act on.
+
+A :class:`UserError` is bad input: a wrong config key, a missing file, an impossible
+parameter, a corrupt record, a full disk. The CLI prints its message as one line and
+exits with code 2, without a traceback. Everything else is a bug and keeps its traceback.
+"""
+
+
+class UserError(Exception):
+    """Bad input, reported to the user as one line (exit code 2)."""
+
+    exit_code = 2
+
+
+class StageUnavailable(UserError):
+    """A stage whose optional dependencies are not installed."""

@@ -1,0 +1,311 @@
+"""Records on disk: SimulationRecord, RenderRecord and the dataset index.
+
+A record is one folder. Its ``meta.json`` is written last and atomically (temporary
+name, fsync, rename): its presence means the record is complete. Readers refuse
+incomplete or corrupt records with a :class:`RecordError` naming the folder and the
+problem. Layouts are documented in ``docs/dev/CONTRACTS.md``.
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+from pourgen import __version__
+from pourgen.errors import UserError
+
+META_NAME = "meta.json"
+INDEX_NAME = "index.jsonl"
+DATASET_NAME = "dataset.json"
+
+# Visible-class values stored in the alpha channel of label PNGs.
+VISIBLE_NONE = 0
+VISIBLE_POURER = 1
+VISIBLE_TARGET = 2
+VISIBLE_LIQUID = 3
+LABEL_VALUES = {
+    "R": "255 where the pourer covers the pixel (amodal: as if alone), else 0",
+    "G": "255 where the target covers the pixel (amodal), else 0",
+    "B": "255 where the liquid covers the pixel (amodal), else 0; all 0 for negatives",
+    "A": {
+        str(VISIBLE_NONE): "background",
+        str(VISIBLE_POURER): "pourer visible on top",
+        str(VISIBLE_TARGET): "target visible on top",
+        str(VISIBLE_LIQUID): "liquid visible on top",
+    },
+}
+
+VOLUME_COLUMNS = ("frame", "t_s", "pourer_m3", "target_m3", "flight_m3", "spilled_m3")
+
+
+class RecordError(UserError):
+    """A record that is missing, incomplete or corrupt."""
+
+
+def _disk_error(path: Path, exc: OSError) -> UserError:
+    if exc.errno == errno.ENOSPC:
+        return UserError(f"disk full while writing {path}: free space and rerun (complete records are kept)")
+    return UserError(f"cannot write {path}: {exc.strerror or exc}")
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: temp file in the same folder, fsync, rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise _disk_error(path, exc) from exc
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def dumps_json(obj: Any) -> str:
+    """Canonical JSON (sorted keys, fixed indent) so the same content gives the same bytes."""
+    return json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, dumps_json(obj))
+
+
+def read_json(path: Path) -> Any:
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise RecordError(f"missing file {path}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise RecordError(f"corrupt JSON in {path}: {exc}") from exc
+
+
+def write_meta(record_dir: Path, meta: dict[str, Any]) -> Path:
+    """Mark ``record_dir`` complete by writing its ``meta.json`` (last, atomically)."""
+    full = dict(meta)
+    full.setdefault("version", __version__)
+    path = Path(record_dir) / META_NAME
+    write_json(path, full)
+    return path
+
+
+def is_complete(record_dir: Path) -> bool:
+    """True when the record's completion marker exists and parses as a JSON object."""
+    path = Path(record_dir) / META_NAME
+    if not path.is_file():
+        return False
+    try:
+        return isinstance(json.loads(path.read_text(encoding="utf-8")), dict)
+    except (OSError, ValueError):
+        return False
+
+
+def read_meta(record_dir: Path) -> dict[str, Any]:
+    """The meta of a complete record; a RecordError for a missing, partial or corrupt one."""
+    record_dir = Path(record_dir)
+    if not record_dir.is_dir():
+        raise RecordError(f"no record at {record_dir}")
+    path = record_dir / META_NAME
+    if not path.is_file():
+        raise RecordError(f"incomplete record {record_dir}: no {META_NAME} (rerun the stage to finish it)")
+    meta = read_json(path)
+    if not isinstance(meta, dict):
+        raise RecordError(f"corrupt record {record_dir}: {META_NAME} is not a JSON object")
+    return meta
+
+
+def prepare_record_dir(record_dir: Path) -> Path:
+    """Make an empty folder for a record that is about to be written.
+
+    A complete record is never passed here (stages skip those); an incomplete one
+    left by an interrupted run is removed so nothing half-written survives.
+    """
+    record_dir = Path(record_dir)
+    if is_complete(record_dir):
+        raise RecordError(f"refusing to overwrite complete record {record_dir}")
+    if record_dir.exists():
+        shutil.rmtree(record_dir)
+    try:
+        record_dir.mkdir(parents=True)
+    except OSError as exc:
+        raise _disk_error(record_dir, exc) from exc
+    return record_dir
+
+
+def frame_name(frame: int, ext: str) -> str:
+    return f"{frame:05d}.{ext}"
+
+
+def _require(meta: dict[str, Any], keys: tuple[str, ...], record_dir: Path) -> None:
+    missing = [k for k in keys if k not in meta]
+    if missing:
+        raise RecordError(f"corrupt record {record_dir}: {META_NAME} lacks {', '.join(missing)}")
+
+
+@dataclass(frozen=True)
+class SimulationRecord:
+    """A complete simulation on disk: liquid meshes, container meshes and poses, volumes."""
+
+    path: Path
+    meta: dict[str, Any]
+
+    REQUIRED = ("sim_id", "fps", "frames", "containers")
+
+    @classmethod
+    def open(cls, path: Path) -> "SimulationRecord":
+        path = Path(path)
+        meta = read_meta(path)
+        _require(meta, cls.REQUIRED, path)
+        for name in ("poses.json", "volumes.csv"):
+            if not (path / name).is_file():
+                raise RecordError(f"corrupt simulation record {path}: missing {name}")
+        return cls(path, meta)
+
+    @property
+    def sim_id(self) -> str:
+        return str(self.meta["sim_id"])
+
+    @property
+    def frames(self) -> int:
+        return int(self.meta["frames"])
+
+    @property
+    def fps(self) -> float:
+        return float(self.meta["fps"])
+
+    def liquid_path(self, frame: int) -> Path:
+        path = self.path / "liquid" / frame_name(frame, "ply")
+        if not path.is_file():
+            raise RecordError(f"corrupt simulation record {self.path}: missing liquid/{path.name}")
+        return path
+
+    def container_path(self, name: str) -> Path:
+        path = self.path / "containers" / f"{name}.ply"
+        if not path.is_file():
+            raise RecordError(f"corrupt simulation record {self.path}: missing containers/{name}.ply")
+        return path
+
+    def poses(self) -> dict[str, list[list[list[float]]]]:
+        poses = read_json(self.path / "poses.json")
+        for name in self.meta["containers"]:
+            if name not in poses or len(poses[name]) != self.frames:
+                raise RecordError(
+                    f"corrupt simulation record {self.path}: poses.json lacks {self.frames} poses of {name!r}"
+                )
+        return poses
+
+    def volumes(self) -> list[dict[str, float]]:
+        with open(self.path / "volumes.csv", newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+        if not rows or tuple(rows[0].keys()) != VOLUME_COLUMNS:
+            raise RecordError(f"corrupt simulation record {self.path}: volumes.csv columns must be {VOLUME_COLUMNS}")
+        return [{k: float(v) for k, v in row.items()} for row in rows]
+
+
+def write_volumes_csv(path: Path, rows: list[tuple[float, ...]]) -> None:
+    """Write ``volumes.csv`` rows ``(frame, t_s, pourer, target, flight, spilled)`` atomically."""
+    lines = [",".join(VOLUME_COLUMNS)]
+    for row in rows:
+        frame, t_s, *vols = row
+        lines.append(",".join([str(int(frame)), f"{t_s:.6f}"] + [f"{v:.9e}" for v in vols]))
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+@dataclass(frozen=True)
+class RenderRecord:
+    """A complete rendered sequence: rgb, labels, depth per frame, and what was drawn."""
+
+    path: Path
+    meta: dict[str, Any]
+
+    REQUIRED = ("render_id", "sim_id", "frames", "width", "height")
+
+    @classmethod
+    def open(cls, path: Path) -> "RenderRecord":
+        path = Path(path)
+        meta = read_meta(path)
+        _require(meta, cls.REQUIRED, path)
+        return cls(path, meta)
+
+    @property
+    def render_id(self) -> str:
+        return str(self.meta["render_id"])
+
+    @property
+    def frames(self) -> int:
+        return int(self.meta["frames"])
+
+    def frame_path(self, kind: str, frame: int) -> Path:
+        """Path of frame ``frame`` of ``kind`` in {"rgb", "labels", "depth"}."""
+        return self.path / kind / frame_name(frame, "png")
+
+
+class DatasetIndex:
+    """``index.jsonl``: one JSON object per complete sequence, appended atomically.
+
+    Each append rewrites the whole file through a temporary name, so a reader (or a
+    crash) never sees half a line. Lines are kept sorted by ``render_id`` so that the
+    same set of sequences gives the same bytes, whatever order jobs finished in.
+    """
+
+    REQUIRED = ("render_id", "sim_id", "frames", "path")
+
+    def __init__(self, dataset_dir: Path):
+        self.dataset_dir = Path(dataset_dir)
+        self.path = self.dataset_dir / INDEX_NAME
+
+    def entries(self) -> list[dict[str, Any]]:
+        if not self.path.is_file():
+            return []
+        entries = []
+        for number, line in enumerate(self.path.read_text(encoding="utf-8").splitlines(), start=1):
+            if not line.strip():
+                continue
+            try:
+                entry = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise RecordError(f"corrupt {self.path} line {number}: {exc}") from exc
+            missing = [k for k in self.REQUIRED if k not in entry]
+            if missing:
+                raise RecordError(f"corrupt {self.path} line {number}: lacks {', '.join(missing)}")
+            entries.append(entry)
+        return entries
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return iter(self.entries())
+
+    def __len__(self) -> int:
+        return len(self.entries())
+
+    def render_ids(self) -> set[str]:
+        return {e["render_id"] for e in self.entries()}
+
+    def append(self, entry: dict[str, Any]) -> None:
+        missing = [k for k in self.REQUIRED if k not in entry]
+        if missing:
+            raise ValueError(f"index entry lacks {missing}")
+        by_id = {e["render_id"]: e for e in self.entries()}
+        by_id[entry["render_id"]] = entry
+        lines = [json.dumps(by_id[k], sort_keys=True) for k in sorted(by_id)]
+        atomic_write_text(self.path, "\n".join(lines) + "\n")
+
+    def sequences(self) -> Iterator[RenderRecord]:
+        for entry in self.entries():
+            yield RenderRecord.open(self.dataset_dir / entry["path"])

@@ -1,0 +1,60 @@
+"""The CLI: real --help for every command, one-line errors with exit code 2, a light import."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+COMMANDS = ["variants", "simulate", "render", "generate", "train", "evaluate", "validate", "preview",
+            "dataset"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_command_has_help(run_cli, command):
+    result = run_cli(command, "--help")
+    assert result.returncode == 0, result.stderr
+    assert "Usage: pourgen " + command in result.stdout
+    assert len(result.stdout.splitlines()) > 3
+
+
+def test_import_is_light():
+    code = (
+        "import sys, pourgen, pourgen.cli, pourgen.config, pourgen.records, pourgen.variants, pourgen.rng\n"
+        "heavy = [m for m in ('taichi', 'moderngl', 'torch', 'ray', 'trimesh', 'cv2') if m in sys.modules]\n"
+        "print(','.join(heavy))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["simulate", "cup-plate-f60-slow", "-o", "OUT"], ["unknown variant"]),
+        (["simulate", "cup-bowl-f60-slow", "-o", "OUT", "--duration", "-1"], ["sim.duration_s", "out of range"]),
+        (["generate", "missing.toml", "-o", "OUT"], ["config file not found"]),
+        (["render", "NOSIM", "-o", "OUT"], ["no record"]),
+        (["validate", "tsunami", "-o", "OUT"], ["unknown validation case", "dam-break"]),
+        (["preview", "NOSIM", "-o", "x.mp4"], ["no record"]),
+        (["simulate", "cup-bowl-f60-slow", "-o", "OUT", "--arch", "gpu"], ["gpu"]),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(run_cli, tmp_path, args, words):
+    args = [str(tmp_path / a) if a in ("OUT", "NOSIM", "missing.toml") else a for a in args]
+    result = run_cli(*args)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert any(all(w in line for w in words) for line in lines), result.stderr
+    assert not (tmp_path / "OUT").exists(), "nothing written on bad input"
+
+
+def test_generate_rejects_bad_config_before_work(run_cli, tmp_path):
+    config = tmp_path / "bad.toml"
+    config.write_text('variants = ["all"]\n[render]\nwidht = 300\n')
+    result = run_cli("generate", config, "-o", tmp_path / "ds")
+    assert result.returncode == 2
+    assert "unknown config key 'render.widht'" in result.stderr
+    assert not (tmp_path / "ds").exists()
