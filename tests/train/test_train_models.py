@@ -1,0 +1,87 @@
+"""Every registered network: output shape, finite values, gradients, for both tasks."""
+
+import pytest
+import torch
+
+from pourgen.errors import UserError
+from train.models import MODELS, TASKS, build_model
+
+torch.set_num_threads(2)
+
+# small sizes that are not multiples of the trunk stride, to exercise the cropping
+SIZES = {"detection": (45, 70), "tracking": (25, 33)}
+SMALL = {"detection": (4, 4, 8, 8, 8), "tracking": (4, 8, 8)}
+
+
+def _inputs(name, task, batch=2, frames=3):
+    c = TASKS[task].in_channels
+    h, w = SIZES[task]
+    if name == "cnn":
+        return torch.rand(batch, c, h, w)
+    return torch.rand(batch, frames, c, h, w)
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_shape_finite_backward(name, task):
+    torch.manual_seed(0)
+    kw = {"conv_channels": SMALL[task], "fc_channels": 8}
+    if name == "mfcnn":
+        kw["frames"] = 3
+    if name == "lstm":
+        kw["rec_channels"] = (4, 4, 4)
+    model = build_model(name, task, **kw)
+    x = _inputs(name, task)
+    h, w = SIZES[task]
+    if name == "lstm":
+        prev = (torch.rand(2, 1, h, w) > 0.5).float()
+        y = model(x, prev)
+        assert y.shape == (2, 3, 1, h, w)
+    else:
+        y = model(x)
+        assert y.shape == (2, 1, h, w)
+    assert torch.isfinite(y).all()
+    y.square().mean().backward()
+    grads = [p.grad for p in model.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)
+    assert sum(float(g.abs().sum()) for g in grads) > 0
+
+
+def test_trunk_depth_is_the_papers():
+    assert TASKS["detection"].conv_layers == 5
+    assert TASKS["tracking"].conv_layers == 3
+    model = build_model("cnn", "detection")
+    convs = [m for m in model.trunk if isinstance(m, torch.nn.Conv2d)]
+    assert len(convs) == 5 and model.stride == 32
+
+
+def test_lstm_state_carries_over_chunks():
+    """Running 4 frames at once equals running 2 + 2 with the state passed on."""
+    torch.manual_seed(1)
+    model = build_model("lstm", "tracking", conv_channels=(4, 8, 8), fc_channels=8,
+                        rec_channels=(4, 4, 4)).eval()
+    x = torch.rand(1, 4, 4, 25, 33)
+    with torch.no_grad():
+        whole = model(x)
+        first, state, prev = model(x[:, :2], return_state=True)
+        second = model(x[:, 2:], prev, state)
+    assert torch.allclose(whole, torch.cat([first, second], dim=1), atol=1e-6)
+
+
+def test_lstm_initialised_from_cnn():
+    cnn = build_model("cnn", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
+    lstm = build_model("lstm", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
+    copied = lstm.init_from(cnn.state_dict())
+    assert any(k.startswith("trunk.") for k in copied) and "up.deconv.weight" in copied
+    assert not any(k.startswith("cell.") or k.startswith("rec.") for k in copied)
+    for k in copied:
+        assert torch.equal(lstm.state_dict()[k], cnn.state_dict()[k])
+
+
+def test_bad_names_are_user_errors():
+    with pytest.raises(UserError, match="unknown model"):
+        build_model("resnet", "detection")
+    with pytest.raises(UserError, match="unknown task"):
+        build_model("cnn", "segmentation")
+    with pytest.raises(UserError, match="conv_channels"):
+        build_model("cnn", "tracking", conv_channels=(4, 4, 4, 4, 4))
