@@ -1,5 +1,5 @@
 # pourgen: `make demo` and `make test` each set everything up themselves on a fresh clone.
-PY ?= python3.11
+PY ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed

@@ -258,11 +258,13 @@ class RenderRecord:
 
 
 class DatasetIndex:
-    """``index.jsonl``: one JSON object per complete sequence, appended atomically.
+    """``index.jsonl``: one JSON object per complete sequence.
 
-    Each append rewrites the whole file through a temporary name, so a reader (or a
-    crash) never sees half a line. Lines are kept sorted by ``render_id`` so that the
-    same set of sequences gives the same bytes, whatever order jobs finished in.
+    :meth:`append` adds one whole line with a single ``O_APPEND`` write and an fsync, so
+    appends stay cheap at 10,000 sequences. A crash mid-write can leave at most a final
+    line without its newline: readers ignore it and the next append cuts it off.
+    :meth:`finalize` rewrites the file atomically sorted by ``render_id`` so the same set
+    of sequences gives the same bytes, whatever order jobs finished in.
     """
 
     REQUIRED = ("render_id", "sim_id", "frames", "path")
@@ -271,11 +273,17 @@ class DatasetIndex:
         self.dataset_dir = Path(dataset_dir)
         self.path = self.dataset_dir / INDEX_NAME
 
-    def entries(self) -> list[dict[str, Any]]:
+    def _complete_text(self) -> str:
+        """The file's text up to its last newline (a torn final line is not part of it)."""
         if not self.path.is_file():
-            return []
-        entries = []
-        for number, line in enumerate(self.path.read_text(encoding="utf-8").splitlines(), start=1):
+            return ""
+        text = self.path.read_text(encoding="utf-8")
+        return text[: text.rfind("\n") + 1]
+
+    def entries(self) -> list[dict[str, Any]]:
+        """Entries in file order; a later line for the same ``render_id`` replaces an earlier one."""
+        by_id: dict[str, dict[str, Any]] = {}
+        for number, line in enumerate(self._complete_text().splitlines(), start=1):
             if not line.strip():
                 continue
             try:
@@ -285,8 +293,8 @@ class DatasetIndex:
             missing = [k for k in self.REQUIRED if k not in entry]
             if missing:
                 raise RecordError(f"corrupt {self.path} line {number}: lacks {', '.join(missing)}")
-            entries.append(entry)
-        return entries
+            by_id[entry["render_id"]] = entry
+        return list(by_id.values())
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
         return iter(self.entries())
@@ -301,10 +309,26 @@ class DatasetIndex:
         missing = [k for k in self.REQUIRED if k not in entry]
         if missing:
             raise ValueError(f"index entry lacks {missing}")
-        by_id = {e["render_id"]: e for e in self.entries()}
-        by_id[entry["render_id"]] = entry
-        lines = [json.dumps(by_id[k], sort_keys=True) for k in sorted(by_id)]
-        atomic_write_text(self.path, "\n".join(lines) + "\n")
+        line = (json.dumps(entry, sort_keys=True) + "\n").encode("utf-8")
+        self.dataset_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            if self.path.is_file():
+                keep = len(self._complete_text().encode("utf-8"))
+                if keep != self.path.stat().st_size:
+                    os.truncate(self.path, keep)  # drop a line torn by a crash
+            fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, line)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            raise _disk_error(self.path, exc) from exc
+
+    def finalize(self) -> None:
+        """Rewrite the index sorted by ``render_id``, one line per sequence (atomic)."""
+        entries = sorted(self.entries(), key=lambda e: e["render_id"])
+        atomic_write_text(self.path, "".join(json.dumps(e, sort_keys=True) + "\n" for e in entries))
 
     def sequences(self) -> Iterator[RenderRecord]:
         for entry in self.entries():

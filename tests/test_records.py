@@ -89,7 +89,15 @@ def test_render_record_and_index(tmp_path):
     index.append({"render_id": "r2", "sim_id": "s", "frames": 2, "path": "renders/r2"})
     index.append({"render_id": "r1", "sim_id": "s", "frames": 2, "path": "renders/r1"})
     index.append({"render_id": "r1", "sim_id": "s", "frames": 2, "path": "renders/r1"})
-    assert [e["render_id"] for e in index] == ["r1", "r2"], "sorted, no duplicates"
+    assert [e["render_id"] for e in index] == ["r2", "r1"], "no duplicates"
+    index.finalize()
+    assert [e["render_id"] for e in index] == ["r1", "r2"], "finalize sorts"
+    first = index.path.read_bytes()
+    with open(index.path, "ab") as f:
+        f.write(b'{"render_id": "r9", "sim')  # a line torn by a crash
+    assert len(index) == 2, "a torn final line is ignored"
+    index.append({"render_id": "r3", "sim_id": "s", "frames": 2, "path": "renders/r3"})
+    assert index.path.read_bytes().startswith(first) and len(index) == 3
     with pytest.raises(ValueError):
         index.append({"render_id": "r3"})
     (tmp_path / "index.jsonl").write_text('{"render_id": "r1"}\n')
