@@ -118,6 +118,8 @@ class RenderConfig:
     width: int = setting(400, doc="image width in pixels", lo=16, hi=4096)
     height: int = setting(300, doc="image height in pixels", lo=16, hi=4096)
     renders_per_sim: int = setting(2, doc="sequences rendered per simulation", lo=0)
+    total_sequences: int = setting(0, doc="if > 0: this many sequences spread evenly over the "
+                                   "simulations, instead of renders_per_sim each", lo=0)
     negative_share: float = setting(0.5, doc="share of sequences rendered without liquid", lo=0.0, hi=1.0)
     viewpoints: str = setting("all", doc="viewpoint subset", choices=("all", "paper"))
     frame_stride: int = setting(1, doc="render every n-th simulation frame", lo=1)

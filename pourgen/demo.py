@@ -1,0 +1,47 @@
+"""`make demo`: the main job on the small embedded default.
+
+Generates the dataset of ``scenes/demo.toml`` (simulate, render, index), then trains and
+compares the three networks briefly on it, and prints where to look.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from pourgen.cli import main as cli_main
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "out" / "demo"
+
+
+def _run(*args: str) -> None:
+    print("$ pourgen " + " ".join(args), flush=True)
+    try:
+        cli_main(list(args))
+    except SystemExit as exc:
+        if exc.code not in (0, None):
+            raise
+
+
+def main() -> None:
+    start = time.perf_counter()
+    dataset = OUT / "dataset"
+    _run("generate", str(ROOT / "scenes" / "demo.toml"), "-o", str(dataset))
+    _run("dataset", "stats", str(dataset))
+    from pourgen.cli import stage
+
+    compare = stage("train.compare", "run_comparison")
+    compare(dataset, OUT / "train", ROOT / "train" / "configs" / "smoke.toml")
+    print(f"\ndemo finished in {time.perf_counter() - start:.0f} s. Look at:")
+    print(f"  {dataset}/renders/*/preview.mp4   rgb beside labels")
+    print(f"  {dataset}/thumbnails.png           a thumbnail grid of the dataset")
+    print(f"  {OUT}/train/                      PR curves, qualitative figure, metrics.json")
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except SystemExit as exc:
+        sys.exit(exc.code)

@@ -1,0 +1,191 @@
+"""Executors: run a plan's jobs in dependency order with bounded retries.
+
+:class:`LocalExecutor` starts a fresh worker process per job (memory cannot creep over a
+long run), at most ``workers`` at once, each with its own log file; a worker dies with
+its parent (``PR_SET_PDEATHSIG``) so a killed run leaves nothing writing behind it.
+:class:`RayExecutor` runs the same jobs as Ray tasks (``max_calls=1``: a fresh process
+per task) with their CPU/GPU needs declared. Both report each finished job to the same
+callbacks, so the dataset index and the progress are the same whichever runs them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from pourgen.pipeline.plan import Job, is_done
+
+
+@dataclass
+class Failure:
+    key: str
+    error: str
+    log: str | None
+    attempts: int
+
+
+@dataclass
+class Outcome:
+    done: list[str] = field(default_factory=list)
+    failed: dict[str, Failure] = field(default_factory=dict)
+
+
+OnDone = Callable[[Job, float], None]
+
+
+def _log_name(key: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key) + ".log"
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def _tail(path: Path, lines: int = 3) -> str:
+    try:
+        text = path.read_text(errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(text[-lines:])
+
+
+class _Scheduler:
+    """Dependency and retry bookkeeping shared by the executors."""
+
+    def __init__(self, dataset_dir: Path, jobs: list[Job], retries: int):
+        self.dataset_dir = dataset_dir
+        self.jobs = {j.key: j for j in jobs}
+        self.order = [j.key for j in jobs]
+        self.retries = retries
+        self.attempts: dict[str, int] = {}
+        self.outcome = Outcome()
+        self.finished: set[str] = set()
+        self.waiting = list(self.order)
+
+    def ready(self, limit: int | None = None) -> list[Job]:
+        """Up to ``limit`` waiting jobs whose dependencies have all finished (taken off the
+        queue); a job with a failed dependency fails without running."""
+        out: list[Job] = []
+        for key in list(self.waiting):
+            if limit is not None and len(out) >= limit:
+                break
+            job = self.jobs[key]
+            bad = [d for d in job.deps if d in self.outcome.failed]
+            if bad:
+                self.waiting.remove(key)
+                self.outcome.failed[key] = Failure(key, f"not run: {bad[0]} failed", None, 0)
+            elif all(d in self.finished or d not in self.jobs for d in job.deps):
+                self.waiting.remove(key)
+                out.append(job)
+        return out
+
+    def succeeded(self, job: Job) -> None:
+        self.finished.add(job.key)
+        self.outcome.done.append(job.key)
+
+    def errored(self, job: Job, error: str, log: str | None) -> bool:
+        """Record a failed attempt; True when the job should be tried again."""
+        n = self.attempts[job.key] = self.attempts.get(job.key, 0) + 1
+        if n <= self.retries:
+            self.waiting.insert(0, job.key)
+            return True
+        self.outcome.failed[job.key] = Failure(job.key, error, log, n)
+        return False
+
+    @property
+    def busy(self) -> bool:
+        return bool(self.waiting)
+
+
+class LocalExecutor:
+    """Fresh worker processes on this machine, ``workers`` at a time."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+
+    def run(self, dataset_dir: Path, jobs: list[Job], retries: int, on_done: OnDone) -> Outcome:
+        logs = Path(dataset_dir) / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
+        sched = _Scheduler(Path(dataset_dir), jobs, retries)
+        running: dict[str, tuple[subprocess.Popen, Job, Path, float]] = {}
+        try:
+            while sched.busy or running:
+                for job in sched.ready(self.workers - len(running)):
+                    running[job.key] = self._start(dataset_dir, job, logs)
+                for key, (proc, job, log, started) in list(running.items()):
+                    if proc.poll() is None:
+                        continue
+                    del running[key]
+                    if proc.returncode == 0 and is_done(dataset_dir, job):
+                        sched.succeeded(job)
+                        on_done(job, time.perf_counter() - started)
+                    else:
+                        why = _tail(log) or f"worker exited with code {proc.returncode}"
+                        if proc.returncode < 0:
+                            why = f"worker killed by signal {-proc.returncode}; {why}"
+                        sched.errored(job, why, str(log))
+                time.sleep(0.02)
+        finally:
+            for proc, *_ in running.values():
+                proc.kill()
+        return sched.outcome
+
+    def _start(self, dataset_dir: Path, job: Job, logs: Path):
+        log = logs / _log_name(job.key)
+        with open(log, "ab") as out:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "pourgen.pipeline.worker", str(dataset_dir)],
+                stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT,
+                preexec_fn=_die_with_parent, env={**os.environ, "OMP_NUM_THREADS": "1"},
+            )
+        proc.stdin.write(json.dumps(job.as_dict()).encode())
+        proc.stdin.close()
+        return proc, job, log, time.perf_counter()
+
+
+class RayExecutor:
+    """The same jobs as Ray tasks; GPU jobs declare one GPU each."""
+
+    def __init__(self, address: str | None = None, workers: int | None = None):
+        self.address = address
+        self.workers = workers
+
+    def run(self, dataset_dir: Path, jobs: list[Job], retries: int, on_done: OnDone) -> Outcome:
+        from pourgen.pipeline.ray_tasks import connect, submit, wait_one
+
+        connect(self.address, self.workers)
+        sched = _Scheduler(Path(dataset_dir), jobs, retries)
+        running: dict[object, tuple[Job, float]] = {}
+        while sched.busy or running:
+            for job in sched.ready():
+                running[submit(dataset_dir, job)] = (job, time.perf_counter())
+            if not running:
+                continue
+            ref, error = wait_one(list(running))
+            job, started = running.pop(ref)
+            if error is None and is_done(dataset_dir, job):
+                sched.succeeded(job)
+                on_done(job, time.perf_counter() - started)
+            else:
+                sched.errored(job, error or "task returned without a complete record", None)
+        return sched.outcome
+
+
+def make_executor(name: str, workers: int | None, address: str | None):
+    if name == "local":
+        return LocalExecutor(workers)
+    if name == "ray":
+        return RayExecutor(address, workers)
+    raise ValueError(name)
