@@ -162,6 +162,10 @@ def generate(config, out_dir, executor, address, workers, retries, overrides) ->
     summary = generate_dataset(cfg, _dir(out_dir), executor=executor, address=address,
                                workers=workers, retries=retries)
     click.echo(summary.report())
+    full = [f for f in summary.failed if "disk full" in f.error or "No space left" in f.error]
+    if full:
+        raise UserError(f"disk full: {len(full)} job(s) could not write; complete records are kept, "
+                        "free space and rerun to finish")
     if summary.failed:
         sys.exit(1)
 

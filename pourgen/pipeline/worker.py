@@ -3,6 +3,7 @@ job's JSON on stdin. Exit 0 when the job's record is complete; its log is the ou
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 import traceback
@@ -19,6 +20,12 @@ def main() -> int:
     except UserError as exc:
         print(f"pourgen: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        if exc.errno == errno.ENOSPC:
+            print(f"pourgen: error: disk full while writing {exc.filename or dataset_dir}", file=sys.stderr)
+            return 2
+        traceback.print_exc()
+        return 1
     except Exception:
         traceback.print_exc()
         return 1

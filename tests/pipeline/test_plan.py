@@ -1,0 +1,56 @@
+"""The plan follows deterministically from the config; the scheduler orders, retries, reports."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pourgen.config import DatasetConfig, load_config
+from pourgen.pipeline.executors import _Scheduler
+from pourgen.pipeline.plan import plan_jobs
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_plan_is_deterministic_and_complete():
+    cfg = load_config(DatasetConfig, ROOT / "scenes" / "paper.toml")
+    a, b = plan_jobs(cfg), plan_jobs(cfg)
+    assert [j.as_dict() for j in a] == [j.as_dict() for j in b]
+    sims = [j for j in a if j.kind == "simulate"]
+    renders = [j for j in a if j.kind == "render"]
+    assert len(sims) == 81 and len(renders) == 10_122, "the paper's dataset"
+    assert len({j.params["seed"] for j in renders}) == len(renders), "every job its own seed"
+    assert len({j.record for j in a}) == len(a), "every job its own record"
+    negatives = sum(j.params["negative"] for j in renders)
+    assert abs(negatives / len(renders) - 0.5) < 0.01
+    assert all(r.deps == (f"simulate:{r.params['sim_id']}",) for r in renders)
+
+
+def test_seed_changes_render_seeds_only_where_it_should():
+    base = load_config(DatasetConfig, None, ['variants=["cup-bowl-*"]', "render.renders_per_sim=4"])
+    other = load_config(DatasetConfig, None, ['variants=["cup-bowl-*"]', "render.renders_per_sim=4", "seed=1"])
+    seeds = [j.params.get("seed") for j in plan_jobs(base) if j.kind == "render"]
+    seeds_other = [j.params.get("seed") for j in plan_jobs(other) if j.kind == "render"]
+    assert not set(seeds) & set(seeds_other)
+    sims = [j.as_dict() for j in plan_jobs(base) if j.kind == "simulate"]
+    assert sims == [j.as_dict() for j in plan_jobs(other) if j.kind == "simulate"], "physics has no seed"
+
+
+def test_scheduler_orders_retries_and_propagates_failure(tmp_path):
+    cfg = load_config(DatasetConfig, None, ['variants=["cup-bowl-f30-slow", "cup-bowl-f60-slow"]',
+                                            "render.renders_per_sim=2"])
+    jobs = plan_jobs(cfg)
+    sched = _Scheduler(tmp_path, jobs, retries=1)
+    first = sched.ready()
+    assert [j.kind for j in first] == ["simulate", "simulate"], "renders wait for their simulation"
+    ok, bad = first
+    sched.succeeded(ok)
+    assert sched.errored(bad, "boom", "log") is True, "retried once"
+    again = sched.ready(limit=1)
+    assert again == [bad]
+    assert sched.errored(bad, "boom", "log") is False, "then reported"
+    rest = sched.ready()
+    assert {j.params["sim_id"] for j in rest} == {ok.params["variant_id"]}
+    failed = sched.outcome.failed
+    assert failed[bad.key].attempts == 2 and failed[bad.key].error == "boom"
+    dependents = [k for k, f in failed.items() if f.error.startswith("not run")]
+    assert len(dependents) == 2 and not sched.busy
