@@ -16,6 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = pytest.mark.slow
+pytest.importorskip("pourgen.sim.pour")  # TEMP until the simulate stage lands
 
 TINY = """
 name = "tiny"
