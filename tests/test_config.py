@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from pourgen.config import DatasetConfig, RenderConfig, SimConfig, load_config, load_section, to_dict
@@ -86,7 +88,7 @@ def test_section_overrides():
 
 def test_configs_are_frozen():
     cfg = SimConfig()
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.fps = 3  # type: ignore[misc]
 
 

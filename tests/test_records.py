@@ -7,8 +7,16 @@ import json
 import pytest
 
 from pourgen.records import (
-    DatasetIndex, RecordError, RenderRecord, SimulationRecord, atomic_write_text, is_complete,
-    prepare_record_dir, read_meta, write_meta, write_volumes_csv,
+    DatasetIndex,
+    RecordError,
+    RenderRecord,
+    SimulationRecord,
+    atomic_write_text,
+    is_complete,
+    prepare_record_dir,
+    read_meta,
+    write_meta,
+    write_volumes_csv,
 )
 
 

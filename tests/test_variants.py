@@ -4,7 +4,12 @@ import pytest
 
 from pourgen.errors import UserError
 from pourgen.variants import (
-    TRAJECTORIES, VARIANTS, VIEWPOINTS, get_variant, render_space_size, select_variants,
+    TRAJECTORIES,
+    VARIANTS,
+    VIEWPOINTS,
+    get_variant,
+    render_space_size,
+    select_variants,
 )
 
 
