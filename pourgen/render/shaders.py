@@ -1,0 +1,194 @@
+"""GLSL sources of the render passes (OpenGL 3.3 core).
+
+Every mesh pass shares :data:`MESH_VS` with an ``invariant`` position, so a mesh covers
+exactly the same pixels in the colour, label and depth passes: a visible-class pixel is
+always inside that object's amodal mask. Matrices arrive column-major. The projection
+flips y (and the front face is clockwise to match), so every target is stored top row
+first, as images are, and reads back without a flip.
+"""
+
+MESH_VS = """
+#version 330
+invariant gl_Position;
+uniform mat4 u_model;   // body -> world
+uniform mat4 u_view;    // world -> camera
+uniform mat4 u_proj;    // camera -> clip
+in vec3 in_position;    // body frame, metres
+in vec3 in_normal;
+out vec3 v_body;
+out vec3 v_world;
+out vec3 v_view;
+out vec3 v_normal_world;
+out vec3 v_normal_view;
+void main() {
+    vec4 world = u_model * vec4(in_position, 1.0);
+    vec4 view = u_view * world;
+    gl_Position = u_proj * view;
+    v_body = in_position;
+    v_world = world.xyz;
+    v_view = view.xyz;
+    v_normal_world = mat3(u_model) * in_normal;
+    v_normal_view = mat3(u_view) * v_normal_world;
+}
+"""
+
+# Opaque surfaces: containers and table (textured, lit) and the backdrop (unlit video).
+# Writes the colour and camera-axis distance for the liquid pass, and the rgb, labels
+# (visible class in A) and depth outputs, which the liquid pass then overwrites where the
+# liquid is in front.
+OPAQUE_FS = """
+#version 330
+const float TAU = 6.28318530718;
+uniform sampler2D u_texture;
+uniform int u_mapping;        // 0 cylindrical about body z, 1 planar world xy, 2 backdrop quad
+uniform vec2 u_tex_scale;
+uniform vec2 u_tex_offset;
+uniform int u_lit;
+uniform float u_class;        // visible class written to the labels: 0 table, 1 pourer, 2 target
+uniform int u_surface;        // 0 for the backdrop (a picture: no depth), else 1
+uniform vec3 u_eye_world;
+uniform vec3 u_light_dir[2];  // world, towards the lights
+uniform vec3 u_light_rgb[2];
+uniform vec3 u_ambient_rgb;
+uniform float u_shininess;
+uniform float u_specular;
+in vec3 v_body;
+in vec3 v_world;
+in vec3 v_view;
+in vec3 v_normal_world;
+layout(location = 0) out vec4 f_color;     // sampled by the liquid pass
+layout(location = 1) out float f_distance;  // camera-axis distance (m), sampled by the liquid pass
+layout(location = 2) out vec4 o_rgb;
+layout(location = 3) out vec4 o_labels;
+layout(location = 4) out uint o_depth_mm;
+void main() {
+    vec2 uv;
+    if (u_mapping == 0) {
+        uv = vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale;
+    } else if (u_mapping == 1) {
+        uv = v_world.xy * u_tex_scale;
+    } else {
+        uv = v_body.xy * u_tex_scale + u_tex_offset;
+    }
+    vec3 albedo = textureLod(u_texture, uv, 0.0).rgb;
+    vec3 rgb = albedo;
+    if (u_lit == 1) {
+        vec3 n = normalize(v_normal_world);
+        vec3 to_eye = normalize(u_eye_world - v_world);
+        if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
+        rgb = albedo * u_ambient_rgb;
+        for (int i = 0; i < 2; ++i) {
+            float lambert = max(dot(n, u_light_dir[i]), 0.0);
+            vec3 h = normalize(u_light_dir[i] + to_eye);
+            float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), u_shininess) : 0.0;
+            rgb += u_light_rgb[i] * (albedo * lambert + u_specular * spec);
+        }
+    }
+    f_color = vec4(clamp(rgb, 0.0, 1.0), 1.0);
+    f_distance = -v_view.z;
+    o_rgb = f_color;
+    o_labels = vec4(0.0, 0.0, 0.0, u_class / 255.0);
+    o_depth_mm = u_surface == 1 ? uint(clamp(floor(-v_view.z * 1000.0 + 0.5), 0.0, 65535.0)) : 0u;
+}
+"""
+
+# Liquid back faces: the exit surface of the refracted ray (view normal, camera-axis distance).
+LIQUID_BACK_FS = """
+#version 330
+in vec3 v_view;
+in vec3 v_normal_view;
+out vec4 f_back;
+void main() {
+    f_back = vec4(normalize(v_normal_view), -v_view.z);
+}
+"""
+
+# Liquid front faces, depth-tested against the opaque depth buffer: refraction through
+# the front and back surfaces (screen-space, the back surface read at the same pixel),
+# Schlick-Fresnel reflection of the equirectangular environment, Blinn-Phong highlights.
+# The liquid has no colour or opacity of its own.
+LIQUID_FRONT_FS = """
+#version 330
+const float PI = 3.14159265359;
+uniform sampler2D u_opaque_color;
+uniform sampler2D u_opaque_distance;
+uniform sampler2D u_back;
+uniform sampler2D u_env;
+uniform mat4 u_proj;
+uniform mat3 u_view_to_world;
+uniform vec2 u_size;
+uniform float u_ior;
+uniform float u_reflectivity;  // Schlick F0; 0 switches reflection off
+uniform int u_highlights;
+uniform vec3 u_light_dir_view[2];
+uniform vec3 u_light_rgb[2];
+uniform float u_liquid_shininess;
+uniform float u_liquid_specular;
+uniform float u_liquid_class;
+in vec3 v_view;
+in vec3 v_normal_view;
+layout(location = 0) out vec4 o_rgb;
+layout(location = 1) out vec4 o_labels;
+layout(location = 2) out uint o_depth_mm;
+
+vec2 to_pixel(vec3 p) {
+    vec4 c = u_proj * vec4(p, 1.0);
+    return (c.xy / c.w * 0.5 + 0.5) * u_size;
+}
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    float z_opaque = texelFetch(u_opaque_distance, px, 0).r;
+    float z_front = -v_view.z;
+    vec3 V = normalize(v_view);
+    vec3 N = normalize(v_normal_view);
+    if (dot(N, V) > 0.0) N = -N;
+    vec4 back = texelFetch(u_back, px, 0);
+    bool has_back = back.w > z_front;
+    float z_back = has_back ? min(back.w, z_opaque) : z_front;
+
+    vec3 refracted;
+    if (u_ior == 1.0) {
+        refracted = texelFetch(u_opaque_color, px, 0).rgb;   // no bending at matched index
+    } else {
+        vec3 t1 = refract(V, N, 1.0 / u_ior);
+        vec3 nb = has_back ? normalize(back.xyz) : -N;     // outward normal at the exit
+        if (dot(nb, t1) > 0.0) nb = -nb;
+        vec3 t2 = refract(t1, nb, u_ior);
+        if (dot(t2, t2) == 0.0) t2 = reflect(t1, nb);       // total internal reflection
+        vec3 p2 = v_view + t1 * ((z_back - z_front) / max(-t1.z, 0.05));
+        float beyond = max(z_opaque - z_back, 0.0);
+        vec3 p3 = p2 + t2 * (beyond / max(abs(t2.z), 0.05));
+        vec2 offset = to_pixel(p3) - to_pixel(v_view);
+        refracted = texture(u_opaque_color, (gl_FragCoord.xy + offset) / u_size).rgb;
+    }
+    vec3 rgb = refracted;
+    if (u_reflectivity > 0.0) {
+        float cos_i = clamp(-dot(V, N), 0.0, 1.0);
+        float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
+        vec3 r = normalize(u_view_to_world * reflect(V, N));
+        vec2 uv = vec2(atan(r.y, r.x) / (2.0 * PI) + 0.5, acos(clamp(r.z, -1.0, 1.0)) / PI);
+        rgb = mix(rgb, textureLod(u_env, uv, 0.0).rgb, fresnel);
+    }
+    if (u_highlights == 1) {
+        for (int i = 0; i < 2; ++i) {
+            vec3 h = normalize(u_light_dir_view[i] - V);
+            rgb += u_liquid_specular * u_light_rgb[i] * pow(max(dot(N, h), 0.0), u_liquid_shininess);
+        }
+    }
+    o_rgb = vec4(clamp(rgb, 0.0, 1.0), 1.0);
+    o_labels = vec4(0.0, 0.0, 0.0, u_liquid_class / 255.0);
+    o_depth_mm = uint(clamp(floor(z_front * 1000.0 + 0.5), 0.0, 65535.0));
+}
+"""
+
+# Amodal masks: depth test off, additive blending into the labels' RGB (alpha masked
+# off: it holds the visible class), each object adding to its own channel.
+AMODAL_FS = """
+#version 330
+uniform vec4 u_channel;
+out vec4 f_mask;
+void main() {
+    f_mask = u_channel;
+}
+"""

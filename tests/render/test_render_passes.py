@@ -1,0 +1,130 @@
+"""The render passes on synthetic meshes: labels against geometry, amodal vs visible,
+the liquid seen only by refraction, reflection and separable highlights."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import checker, cup, sphere, translation
+
+from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
+from pourgen.render.camera import Camera, look_at
+from pourgen.render.meshes import EMPTY_MESH, mesh_from_arrays
+from pourgen.render.renderer import LiquidShading
+
+W, H = 160, 120
+HFOV = 50.0
+
+
+@pytest.fixture
+def scene(renderer):
+    """Pourer and target cups beside each other, a camera 0.6 m away, a striped backdrop."""
+    renderer.set_container("pourer", cup(), checker(seed=1), VISIBLE_POURER)
+    renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
+    renderer.set_texture("table", checker(seed=3))
+    renderer.set_texture("environment", checker(32, seed=4))
+    yy, xx = np.mgrid[0:96, 0:128]
+    renderer.set_backdrop_image(np.stack([(xx * 2) % 256, (yy * 5) % 256, (xx + yy) % 256], -1).astype(np.uint8))
+    camera = Camera(W, H, HFOV, look_at(np.array([0.0, -0.6, 0.25]), np.array([0.0, 0.0, 0.06])))
+    poses = {"pourer": translation(-0.05, 0.02, 0.0), "target": translation(0.06, -0.02, 0.0)}
+    return renderer, camera, poses
+
+
+def test_sphere_label_matches_projected_disc(renderer):
+    """A sphere of radius r at distance d on the optical axis covers the disc of radius
+    f r / sqrt(d^2 - r^2) about the principal point, and its depth is d - r at the centre."""
+    r_m, d_m = 0.05, 0.5
+    centre = np.array([0.0, 0.0, 0.3])
+    camera = Camera(W, H, HFOV, look_at(centre + [0.0, -d_m, 0.0], centre))
+    renderer.set_backdrop_image(np.zeros((4, 4, 3), np.uint8))
+    out = renderer.render(camera, {}, sphere(r_m, centre, 5), LiquidShading(1.33, 0.2), 2.0)
+
+    k = camera.intrinsics()
+    rho = k["fx"] * r_m / math.sqrt(d_m**2 - r_m**2)
+    vv, uu = np.mgrid[0:H, 0:W]
+    dist = np.hypot(uu - k["cx"], vv - k["cy"])
+    liquid = out.labels[..., 2] == 255
+    assert liquid[dist < rho - 1.0].all()
+    assert not liquid[dist > rho + 1.0].any()
+    assert abs(liquid.sum() - math.pi * rho**2) < 0.02 * math.pi * rho**2
+    assert (out.labels[..., 3][liquid] == VISIBLE_LIQUID).all()  # nothing in front of it
+    assert (out.labels[..., 3][~liquid] == VISIBLE_NONE).all()
+    cy, cx = H // 2, W // 2
+    assert abs(int(out.depth_mm[cy, cx]) - 1000 * (d_m - r_m)) <= 1
+    assert (out.depth_mm[~liquid & (vv < H // 2)] == 0).all()  # the backdrop has no depth
+
+
+def test_visible_class_lies_inside_its_amodal_mask(scene):
+    renderer, camera, poses = scene
+    liquid = sphere(0.03, [0.0, -0.05, 0.09])
+    out = renderer.render(camera, poses, liquid, LiquidShading(1.2, 0.2), 1.2)
+    visible = out.labels[..., 3]
+    for cls, channel in ((VISIBLE_POURER, 0), (VISIBLE_TARGET, 1), (VISIBLE_LIQUID, 2)):
+        assert (visible == cls).sum() > 50, cls
+        assert (out.labels[..., channel][visible == cls] == 255).all(), cls
+    assert set(np.unique(out.labels[..., :3])) <= {0, 255}
+    assert set(np.unique(visible)) <= {VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET, VISIBLE_LIQUID}
+
+
+def test_amodal_mask_ignores_occluders(scene):
+    """The pourer's mask is the same whether the target and liquid hide part of it or not."""
+    renderer, camera, poses = scene
+    near = dict(poses, target=translation(-0.04, -0.1, 0.0))  # the target in front of the pourer
+    together = renderer.render(camera, near, sphere(0.03, [-0.05, -0.04, 0.09]), LiquidShading(1.33, 0.2), 1.2)
+    hidden = (together.labels[..., 0] == 255) & (together.labels[..., 3] != VISIBLE_POURER)
+    assert hidden.sum() > 100  # the pourer really is partly hidden
+    far = dict(poses, target=translation(5.0, 5.0, 0.0))
+    alone = renderer.render(camera, far, None, LiquidShading(1.33, 0.2), 1.2)
+    np.testing.assert_array_equal(together.labels[..., 0], alone.labels[..., 0])
+
+
+def test_negative_and_matched_index_liquid_differ_only_by_highlights(scene):
+    renderer, camera, poses = scene
+    liquid = sphere(0.03, [0.0, -0.05, 0.09])
+    negative = renderer.render(camera, poses, None, LiquidShading(1.33, 0.2), 1.2)
+    plain = renderer.render(camera, poses, liquid, LiquidShading(1.0, 0.0, highlights=False), 1.2)
+    lit = renderer.render(camera, poses, liquid, LiquidShading(1.0, 0.0, highlights=True), 1.2)
+    np.testing.assert_array_equal(plain.rgb, negative.rgb)  # the liquid alone is invisible
+    diff = lit.rgb.astype(int) - negative.rgb.astype(int)
+    assert (diff >= 0).all()  # highlights only add light
+    assert diff.max() > 100
+    assert not diff[lit.labels[..., 3] != VISIBLE_LIQUID].any()  # and only on the liquid
+    assert (negative.labels[..., 2] == 0).all()
+    assert (plain.labels[..., 2] == 255).sum() > 100
+
+
+def test_refraction_and_reflection_change_only_liquid_pixels(scene):
+    renderer, camera, poses = scene
+    liquid = sphere(0.03, [0.0, -0.05, 0.09])
+    base = renderer.render(camera, poses, liquid, LiquidShading(1.0, 0.0, highlights=False), 1.2)
+    water = renderer.render(camera, poses, liquid, LiquidShading(1.33, 0.0, highlights=False), 1.2)
+    shiny = renderer.render(camera, poses, liquid, LiquidShading(1.33, 0.2, highlights=False), 1.2)
+    on_liquid = base.labels[..., 3] == VISIBLE_LIQUID
+    for out in (water, shiny):
+        changed = (out.rgb != base.rgb).any(axis=2)
+        assert changed[on_liquid].mean() > 0.5
+        assert not changed[~on_liquid].any()
+    assert (shiny.rgb != water.rgb).any(axis=2)[on_liquid].mean() > 0.5
+
+
+def test_same_inputs_give_identical_bytes(scene):
+    renderer, camera, poses = scene
+    liquid = sphere(0.03, [0.0, -0.05, 0.09])
+    a = renderer.render(camera, poses, liquid, LiquidShading(1.2, 0.2), 1.2)
+    renderer.render(camera, poses, sphere(0.05, [0.02, 0.0, 0.1]), LiquidShading(1.1, 0.0), 1.2)
+    b = renderer.render(camera, poses, liquid, LiquidShading(1.2, 0.2), 1.2)
+    for x, y in ((a.rgb, b.rgb), (a.labels, b.labels), (a.depth_mm, b.depth_mm)):
+        assert x.tobytes() == y.tobytes()
+
+
+def test_open_and_empty_liquid_meshes_render(scene):
+    """A liquid sheet with no back surface and a frame with no liquid both render."""
+    renderer, camera, poses = scene
+    sheet = mesh_from_arrays(np.array([[-0.05, -0.1, 0.12], [0.05, -0.1, 0.12], [0.0, -0.1, 0.2]]),
+                             np.array([[0, 2, 1]]), closed=False)
+    out = renderer.render(camera, poses, sheet, LiquidShading(1.33, 0.2), 1.2)
+    assert (out.labels[..., 3] == VISIBLE_LIQUID).sum() > 20
+    empty = renderer.render(camera, poses, EMPTY_MESH, LiquidShading(1.33, 0.2), 1.2)
+    assert (empty.labels[..., 2] == 0).all()
