@@ -1,0 +1,97 @@
+"""Liquid surfaces: closed, in world metres, smooth rather than voxel-stepped, PLY on disk."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+import trimesh
+
+from pourgen.sim.surface import liquid_surface, ply_bytes, write_ply
+
+DX = 0.004
+ORIGIN = np.array([-0.1, 0.05, 0.0])
+
+
+def _centres(shape):
+    axes = [ORIGIN[a] + (np.arange(shape[a]) + 0.5) * DX for a in range(3)]
+    return np.meshgrid(*axes, indexing="ij")
+
+
+def _sphere_fill(shape, centre, radius):
+    x, y, z = _centres(shape)
+    d = np.sqrt((x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2) - radius
+    return np.clip(0.5 - d / DX, 0.0, 1.0).astype(np.float32)  # fractional interface cells
+
+
+def test_sphere_surface_is_closed_and_in_world_metres():
+    centre, radius = ORIGIN + [0.05, 0.05, 0.05], 0.03
+    mesh = liquid_surface(_sphere_fill((25, 25, 25), centre, radius), ORIGIN, DX)
+    assert mesh.is_watertight and mesh.volume > 0  # closed, normals out of the liquid
+    assert mesh.volume == pytest.approx(4 / 3 * np.pi * radius**3, rel=0.03)
+    r = np.linalg.norm(mesh.vertices - centre, axis=1)
+    assert abs(r.mean() - radius) < 0.1 * DX and r.std() < 0.06 * DX
+
+
+def test_voxel_stepped_input_comes_out_smooth():
+    # a binary (0/1) slab under a plane tilted 20 degrees: a staircase of cells
+    shape = (40, 12, 30)
+    x, _, z = _centres(shape)
+    normal = np.array([np.sin(np.radians(20)), 0.0, np.cos(np.radians(20))])
+    binary = ((x - ORIGIN[0]) * normal[0] + (z - 0.06) * normal[2] < 0).astype(np.float32)
+
+    def top_angles(mesh):
+        n = mesh.face_normals
+        c = mesh.triangles_center
+        top = (n[:, 2] > 0.5) & (c[:, 0] > ORIGIN[0] + 8 * DX) & (c[:, 0] < ORIGIN[0] + 32 * DX)
+        top &= (c[:, 1] > ORIGIN[1] + 3 * DX) & (c[:, 1] < ORIGIN[1] + 9 * DX)
+        return np.degrees(np.arccos(np.clip(n[top] @ normal, -1, 1)))
+
+    raw = liquid_surface(binary, ORIGIN, DX, sigma_cells=0, upsample=1, taubin_iterations=0)
+    smooth = liquid_surface(binary, ORIGIN, DX)
+    assert np.median(top_angles(raw)) > 15  # the staircase's facets
+    assert np.median(top_angles(smooth)) < 10
+
+
+def test_thin_stream_and_droplet_survive_smoothing():
+    fill = np.zeros((12, 12, 30), dtype=np.float32)
+    fill[6, 6, 5:25] = 1.0  # a stream one cell across
+    fill[3, 3, 15] = 1.0  # a lone droplet cell
+    mesh = liquid_surface(fill, ORIGIN, DX)
+    parts = mesh.split(only_watertight=False)
+    assert len(parts) == 2
+    vols = sorted(p.volume for p in parts)
+    assert vols[1] > 0.4 * 20 * DX**3 and vols[0] > 0.1 * DX**3
+
+
+def test_surface_reaches_into_walls():
+    # liquid filling x < 10 cells, a solid wall in cells 10..12: no gap at the wall
+    fill = np.zeros((16, 8, 8), dtype=np.float32)
+    fill[:10, :, :5] = 1.0
+    solid = np.zeros_like(fill, dtype=bool)
+    solid[10:13] = True
+    wall_face = ORIGIN[0] + 10 * DX
+    gap = liquid_surface(fill, ORIGIN, DX, sigma_cells=0, upsample=1, taubin_iterations=0)
+    assert gap.vertices[:, 0].max() == pytest.approx(wall_face, abs=1e-6)  # half a cell short
+    into = liquid_surface(fill, ORIGIN, DX, solid=solid)
+    assert into.vertices[:, 0].max() > wall_face + 0.4 * DX
+
+
+def test_dry_field_gives_an_empty_mesh_and_ply(tmp_path):
+    mesh = liquid_surface(np.zeros((8, 8, 8), dtype=np.float32), ORIGIN, DX)
+    assert len(mesh.faces) == 0
+    path = tmp_path / "dry.ply"
+    write_ply(mesh, path)
+    assert path.read_bytes().startswith(b"ply\n") and b"element face 0" in path.read_bytes()
+
+
+def test_ply_is_deterministic_and_reads_back(tmp_path):
+    fill = _sphere_fill((20, 20, 20), ORIGIN + 0.04, 0.02)
+    a = ply_bytes(liquid_surface(fill, ORIGIN, DX))
+    b = ply_bytes(liquid_surface(fill.copy(), ORIGIN, DX))
+    assert a == b
+    back = trimesh.load(io.BytesIO(a), file_type="ply", process=False)
+    mesh = liquid_surface(fill, ORIGIN, DX)
+    assert np.allclose(back.vertices, mesh.vertices, atol=1e-7)
+    assert np.array_equal(back.faces, mesh.faces)
