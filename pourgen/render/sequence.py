@@ -1,0 +1,186 @@
+"""Render a SimulationRecord into RenderRecords: rgb, labels, depth, preview, meta.
+
+    paths = render_simulation(sim_dir, out_dir, n=4, seed=0)
+
+Each sequence draws its render variables from ``pourgen.rng.generator(seed, "render",
+sim_id, index)``, so any one can be redone alone and comes out byte-identical. The
+simulation folder is only read. A complete RenderRecord (its meta.json present) is
+skipped; an incomplete one is replaced.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pourgen.errors import UserError
+from pourgen.records import LABEL_VALUES, is_complete, prepare_record_dir, write_meta
+from pourgen.render import assets
+from pourgen.render.camera import Camera, orbit_pose
+from pourgen.render.renderer import LiquidShading, Renderer
+from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene
+from pourgen.render.variables import RenderVariables, apply_overrides, sample_render_variables
+from pourgen.rng import generator
+
+DEPTH_DOC = "uint16 millimetres along the camera axis; 0 = no surface (the backdrop is a picture, not a surface)"
+# Container textures wrap 3 times around the axis and repeat every 8 cm of height.
+TEXTURE_TILES = (3.0, 12.5)
+
+
+def render_id(sim_id: str, seed: int, index: int, settings: dict[str, Any]) -> str:
+    """``<sim_id>-s<seed>-<index>-<hash of the settings>``: the same inputs, the same id."""
+    blob = json.dumps({"sim_id": sim_id, "seed": seed, "index": index, **settings}, sort_keys=True, default=str)
+    return f"{sim_id}-s{seed}-{index:03d}-{hashlib.sha1(blob.encode()).hexdigest()[:6]}"
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    import cv2
+
+    if image.ndim == 3:  # OpenCV wants BGR(A)
+        image = image[..., [2, 1, 0, 3]] if image.shape[2] == 4 else image[..., ::-1]
+    if not cv2.imwrite(str(path), np.ascontiguousarray(image)):
+        raise UserError(f"cannot write {path} (disk full or not writable?)")
+
+
+def preview_frame(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """rgb beside the labels drawn for people: amodal masks as colours (R pourer, G target,
+    B liquid), dimmed where the object is hidden. (H, 2W, 3) uint8."""
+    masks = labels[..., :3].astype(np.float32)
+    visible = labels[..., 3]
+    shown = np.zeros_like(masks)
+    for channel in range(3):
+        shown[..., channel] = np.where(visible == channel + 1, masks[..., channel], 0.4 * masks[..., channel])
+    return np.hstack([rgb, shown.astype(np.uint8)])
+
+
+class _Preview:
+    """preview.mp4, written frame by frame (H.264; heights padded to even)."""
+
+    def __init__(self, path: Path, fps: float):
+        import imageio.v2 as imageio
+
+        self.writer = imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1,
+                                         ffmpeg_log_level="error", quality=7)
+
+    def add(self, frame: np.ndarray) -> None:
+        h, w = frame.shape[:2]
+        if h % 2 or w % 2:
+            frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
+        self.writer.append_data(frame)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def render_sequence(renderer: Renderer, scene: SimulationScene, variables: RenderVariables, out_dir: Path,
+                    frame_stride: int = 1, progress: bool = False, desc: str = "") -> dict[str, Any]:
+    """Render every ``frame_stride``-th frame of ``scene`` into ``out_dir`` (rgb/, labels/,
+    depth/, preview.mp4); returns the meta entries describing the camera and frames."""
+    from tqdm import tqdm
+
+    width, height = renderer.width, renderer.height
+    v = variables.view
+    target = scene.look_at_m()
+    camera = Camera(width, height, variables.hfov_deg, orbit_pose(target, v.azimuth_deg, v.pitch_deg, v.distance_m))
+    backdrop_m = scene.backdrop_distance_m(v.distance_m)
+    for name, mesh in scene.containers.items():
+        spec = variables.pourer_texture if name == "pourer" else variables.target_texture
+        renderer.set_container(name, mesh, assets.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES)
+    renderer.set_texture("table", assets.table_texture())
+    renderer.set_texture("environment", assets.environment_image(variables.environment))
+    video = assets.background_video(variables.background_video)
+    shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights)
+
+    for kind in ("rgb", "labels", "depth"):
+        (out_dir / kind).mkdir()
+    sim_frames = list(range(0, scene.frames, frame_stride))
+    preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
+    pending = []
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        try:
+            for k, sim_frame in enumerate(tqdm(sim_frames, desc=desc, unit="frame", disable=not progress,
+                                               leave=False)):
+                renderer.set_backdrop_image(video.frame(sim_frame))
+                liquid = None if variables.negative else scene.liquid(sim_frame)
+                out = renderer.render(camera, scene.frame_poses(sim_frame), liquid, shading, backdrop_m)
+                name = f"{k:05d}.png"
+                pending += [pool.submit(_write_png, out_dir / "rgb" / name, out.rgb),
+                            pool.submit(_write_png, out_dir / "labels" / name, out.labels),
+                            pool.submit(_write_png, out_dir / "depth" / name, out.depth_mm)]
+                preview.add(preview_frame(out.rgb, out.labels))
+                pending = [f for f in pending if not f.done() or f.result()]
+        finally:
+            preview.close()
+        for f in pending:
+            f.result()
+    return {
+        "frames": len(sim_frames),
+        "sim_frames": sim_frames,
+        "frame_stride": frame_stride,
+        "fps": scene.fps / frame_stride,
+        "intrinsics": camera.intrinsics(),
+        "camera_poses": [camera.pose.tolist()] * len(sim_frames),
+        "look_at_m": target.tolist(),
+        "backdrop_distance_m": backdrop_m,
+    }
+
+
+def render_simulation(sim_dir: Path, out_dir: Path, n: int, seed: int, overrides: dict | None = None,
+                      width: int = 400, height: int = 300, negative_share: float = 0.0, progress: bool = True,
+                      viewpoints: str = "all", frame_stride: int = 1) -> list[Path]:
+    """Render ``n`` sequences of the SimulationRecord ``sim_dir`` into ``out_dir/<render_id>/``.
+
+    ``overrides`` fixes render variables (keys of
+    :data:`pourgen.render.variables.OVERRIDE_KEYS`, e.g. ``{"ior": 1.33, "reflectivity":
+    "none", "viewpoint": 3}``); the others are drawn from the seed. ``negative_share`` is
+    the probability of a sequence without liquid; ``viewpoints`` "all" or "paper";
+    ``frame_stride`` renders every n-th simulation frame. Returns the RenderRecord folders.
+    """
+    if n < 0:
+        raise UserError(f"n = {n}: the number of sequences must be >= 0")
+    if frame_stride < 1:
+        raise UserError(f"frame stride {frame_stride} must be >= 1")
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise UserError(f"image size {width}x{height}: width and height must lie in [16, 4096]")
+    scene = SimulationScene(Path(sim_dir))
+    out_dir = Path(out_dir)
+    overrides = dict(overrides or {})
+    settings = {"width": width, "height": height, "negative_share": negative_share, "viewpoints": viewpoints,
+                "frame_stride": frame_stride, "overrides": overrides}
+    jobs = []
+    for index in range(n):
+        rng = generator(seed, "render", scene.sim_id, index)
+        variables = apply_overrides(sample_render_variables(rng, negative_share, viewpoints), overrides)
+        jobs.append((index, render_id(scene.sim_id, seed, index, settings), variables))
+    paths: list[Path] = []
+    renderer = None
+    try:
+        for index, rid, variables in jobs:
+            record = out_dir / rid
+            paths.append(record)
+            if is_complete(record):
+                continue
+            if renderer is None:
+                renderer = Renderer(width, height)
+            started = time.perf_counter()
+            prepare_record_dir(record)
+            written = render_sequence(renderer, scene, variables, record, frame_stride, progress, desc=rid)
+            write_meta(record, {
+                "render_id": rid, "sim_id": scene.sim_id, "sim_path": str(scene.record.path.resolve()),
+                "seed": seed, "index": index, "negative": variables.negative,
+                "variables": variables.as_meta(), "overrides": overrides, "negative_share": negative_share,
+                "viewpoints": viewpoints, "width": width, "height": height, **written,
+                "label_values": LABEL_VALUES, "depth": DEPTH_DOC,
+                "renderer": renderer.ctx.info.get("GL_RENDERER", "unknown"),
+                "wall_time_s": time.perf_counter() - started,
+            })
+    finally:
+        if renderer is not None:
+            renderer.release()
+    return paths
