@@ -5,11 +5,12 @@ Passes per frame (all at the output resolution, no multisampling so labels stay 
 1. opaque: containers (textured, lit), table, and the backdrop showing the background-
    video frame (unlit) -> a colour and a distance texture for the liquid pass, and the
    outputs: rgb, labels (visible class in A) and depth in millimetres;
-2. liquid back faces -> exit normal and distance (the thickness pass);
-3. the nearest liquid surface against the opaque depth buffer -> refracted colour (Snell at the
-   front and back surfaces), Fresnel reflection, highlights, written over the outputs;
-4. amodal masks: pourer, target and liquid with the depth test off, each adding to its
-   own channel of the labels' RGB.
+2. the liquid alone -> its nearest back face, the exit normal and distance (the
+   thickness pass), and its amodal mask into the labels' B;
+3. the nearest liquid surface against the opaque depth buffer -> refracted colour (Snell
+   at the front and back surfaces), Fresnel reflection, highlights, written over the
+   outputs (the visible class into the labels' A);
+4. amodal masks of the containers with the depth test off, each into its own channel.
 
 Negatives skip passes 2 and 3. The projection flips y, so read-back is top row first.
 """
@@ -29,8 +30,8 @@ from pourgen.render.meshes import MeshData
 
 TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
-AMODAL_CHANNELS = {VISIBLE_POURER: (1.0, 0.0, 0.0, 0.0), VISIBLE_TARGET: (0.0, 1.0, 0.0, 0.0),
-                   VISIBLE_LIQUID: (0.0, 0.0, 1.0, 0.0)}
+AMODAL_MASKS = {VISIBLE_POURER: (True, False, False, False), VISIBLE_TARGET: (False, True, False, False)}
+ALL = (True, True, True, True)
 # World-space lights: a key light above the front of the table and a weaker fill.
 LIGHT_DIRS = (np.array([0.35, -0.45, 1.0]), np.array([-0.7, 0.5, 0.55]))
 LIGHT_RGB = (np.array([0.85, 0.83, 0.8]), np.array([0.35, 0.37, 0.4]))
@@ -168,9 +169,10 @@ class Renderer:
         outputs = [self.out_rgb, self.out_labels, self.out_depth]
         self.opaque_fbo = ctx.framebuffer([self.opaque_color, self.opaque_distance, *outputs], depth)
         self.front_fbo = ctx.framebuffer(outputs, depth)  # shares the opaque depth buffer
-        self.back_fbo = ctx.framebuffer([self.back], ctx.depth_renderbuffer(size))
+        self.front_fbo.color_mask = (ALL, (False, False, False, True), ALL)  # labels: the class only
+        self.back_fbo = ctx.framebuffer([self.back, self.out_labels], ctx.depth_renderbuffer(size))
+        self.back_fbo.color_mask = (ALL, (False, False, True, False))  # labels: the liquid mask only
         self.amodal_fbo = ctx.framebuffer([self.out_labels])
-        self.amodal_fbo.color_mask = (True, True, True, False)
         self.plain_fbo = ctx.framebuffer([target(4)], ctx.depth_renderbuffer(size))
 
         self.containers: dict[str, tuple[_GpuMesh, int, tuple[float, float]]] = {}
@@ -279,8 +281,8 @@ class Renderer:
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading) -> None:
         ctx = self.ctx
-        ctx.enable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE)
-        ctx.disable(self.mgl.BLEND)
+        ctx.enable(self.mgl.DEPTH_TEST)
+        ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
 
         prog = self.progs["back"]
         _set(prog, "u_view", view)
@@ -288,7 +290,6 @@ class Renderer:
         _set(prog, "u_model", np.eye(4))
         self.back_fbo.use()
         self.back_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.cull_face = "front"
         self.liquid.draw("back")
 
         prog = self.progs["front"]
@@ -313,27 +314,18 @@ class Renderer:
         # Both sides: the nearest surface of a closed mesh faces the camera anyway, and an
         # open sheet (a clipped surface) is drawn whichever way it winds.
         self.front_fbo.use()
-        ctx.disable(self.mgl.CULL_FACE)
         self.liquid.draw("front")
 
-    def _amodal_pass(self, view: np.ndarray, proj: np.ndarray, poses: dict[str, np.ndarray],
-                     has_liquid: bool) -> None:
+    def _amodal_pass(self, view: np.ndarray, proj: np.ndarray, poses: dict[str, np.ndarray]) -> None:
         ctx, prog = self.ctx, self.progs["amodal"]
-        self.amodal_fbo.use()
-        ctx.disable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE)
-        ctx.enable(self.mgl.BLEND)
-        ctx.blend_func = self.mgl.ONE, self.mgl.ONE
+        ctx.disable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE | self.mgl.BLEND)
         _set(prog, "u_view", view)
         _set(prog, "u_proj", proj)
         for name, (gpu, cls, _tiles) in self.containers.items():
+            self.amodal_fbo.color_mask = AMODAL_MASKS[cls]
+            self.amodal_fbo.use()  # moderngl applies a framebuffer's colour mask on use()
             _set(prog, "u_model", np.asarray(poses[name], float))
-            _set(prog, "u_channel", np.asarray(AMODAL_CHANNELS[cls], float))
             gpu.draw("amodal")
-        if has_liquid:
-            _set(prog, "u_model", np.eye(4))
-            _set(prog, "u_channel", np.asarray(AMODAL_CHANNELS[VISIBLE_LIQUID], float))
-            self.liquid.draw("amodal")
-        ctx.disable(self.mgl.BLEND)
 
     def render(self, camera: Camera, poses: dict[str, np.ndarray], liquid: MeshData | None,
                shading: LiquidShading, backdrop_distance_m: float) -> FrameImages:
@@ -348,7 +340,7 @@ class Renderer:
         self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m)
         if has_liquid:
             self._liquid_passes(camera, view, proj, shading)
-        self._amodal_pass(view, proj, poses, has_liquid)
+        self._amodal_pass(view, proj, poses)
 
         h, w, fbo = self.height, self.width, self.opaque_fbo
         rgb = np.frombuffer(fbo.read(components=3, attachment=2, alignment=1), np.uint8)

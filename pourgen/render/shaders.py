@@ -92,14 +92,26 @@ void main() {
 }
 """
 
-# Liquid back faces: the exit surface of the refracted ray (view normal, camera-axis distance).
+# The liquid, all faces, with its own depth buffer: the nearest back face (the exit surface
+# of a refracted ray: view normal, camera-axis distance) wins; front faces only mark
+# coverage (w = -1) behind any back face. The second output sets the liquid's amodal
+# mask (the attachment's colour mask passes only B).
 LIQUID_BACK_FS = """
 #version 330
+const float BEHIND_EVERYTHING = 0.99999;
 in vec3 v_view;
 in vec3 v_normal_view;
-out vec4 f_back;
+layout(location = 0) out vec4 f_back;
+layout(location = 1) out vec4 o_amodal;
 void main() {
-    f_back = vec4(normalize(v_normal_view), -v_view.z);
+    o_amodal = vec4(1.0);
+    if (gl_FrontFacing) {
+        f_back = vec4(0.0, 0.0, 0.0, -1.0);
+        gl_FragDepth = BEHIND_EVERYTHING;
+    } else {
+        f_back = vec4(normalize(v_normal_view), -v_view.z);
+        gl_FragDepth = gl_FragCoord.z;
+    }
 }
 """
 
@@ -182,13 +194,12 @@ void main() {
 }
 """
 
-# Amodal masks: depth test off, additive blending into the labels' RGB (alpha masked
-# off: it holds the visible class), each object adding to its own channel.
+# Amodal masks of the containers: depth test off, each drawn with a colour mask that
+# passes only its own channel of the labels.
 AMODAL_FS = """
 #version 330
-uniform vec4 u_channel;
 out vec4 f_mask;
 void main() {
-    f_mask = u_channel;
+    f_mask = vec4(1.0);
 }
 """

@@ -1,0 +1,104 @@
+"""Render throughput at 400x300 on this machine's GL (llvmpipe on a CPU).
+
+Three figures from one run over the same scene (the synthetic pour of
+``pourgen.render.synthetic``: a cup tipping into a bowl, liquid surfaces marched at 2.5 mm
+like the solver's quick preset, 9k-25k triangles; 30 frames, replayed):
+- the full per-frame set: rgb with the refracting liquid + labels + depth, rendered and
+  read back (frames per second);
+- the same with the three PNGs per frame written (as ``render_simulation`` writes them);
+- a plain one-pass colour render of the same scene, read back: the baseline.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import numpy as np  # noqa: E402
+from results_io import record, results_path_from_args  # noqa: E402
+
+from pourgen.render import assets  # noqa: E402
+from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
+from pourgen.render.renderer import LiquidShading, Renderer  # noqa: E402
+from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
+from pourgen.render.sequence import TEXTURE_TILES, _write_png  # noqa: E402
+from pourgen.render.synthetic import write_synthetic_simulation  # noqa: E402
+from pourgen.variants import VIEWPOINTS  # noqa: E402
+
+WIDTH, HEIGHT, FRAMES, REPEATS = 400, 300, 30, 4
+
+
+def main() -> None:
+    results, _, _ = results_path_from_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = SimulationScene(write_synthetic_simulation(Path(tmp) / "sim", frames=FRAMES))
+        liquids = [scene.liquid(k) for k in range(FRAMES)]
+        poses = [scene.frame_poses(k) for k in range(FRAMES)]
+        video = assets.ProceduralVideo(3)
+        backdrops = [video.frame(k) for k in range(FRAMES)]
+        view = VIEWPOINTS[10]
+        camera = Camera(WIDTH, HEIGHT, 49.1, orbit_pose(scene.look_at_m(), view.azimuth_deg, view.pitch_deg,
+                                                      view.distance_m))
+        backdrop_m = scene.backdrop_distance_m(view.distance_m)
+        renderer = Renderer(WIDTH, HEIGHT)
+        for name, mesh in scene.containers.items():
+            renderer.set_container(name, mesh, assets.container_texture(name, 1), CONTAINER_CLASSES[name],
+                                   TEXTURE_TILES)
+        renderer.set_texture("table", assets.table_texture())
+        renderer.set_texture("environment", assets.lab_environment())
+        shading = LiquidShading(1.33, 0.2)
+        n = FRAMES * REPEATS
+
+        def full(k: int):
+            renderer.set_backdrop_image(backdrops[k])
+            return renderer.render(camera, poses[k], liquids[k], shading, backdrop_m)
+
+        def plain(k: int):
+            renderer.set_backdrop_image(backdrops[k])
+            return renderer.render_plain(camera, poses[k], liquids[k], backdrop_m)
+
+        def timed(step) -> float:
+            for k in range(FRAMES):  # warm up: shader compilation, buffer growth
+                step(k)
+            start = time.perf_counter()
+            for i in range(n):
+                step(i % FRAMES)
+            return (time.perf_counter() - start) / n
+
+        full_s = timed(full)
+        plain_s = timed(plain)
+        out = Path(tmp) / "out"
+        out.mkdir()
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            def full_png(k: int):
+                images = full(k)
+                jobs = [pool.submit(_write_png, out / f"{kind}{k:05d}.png", img)
+                        for kind, img in (("rgb", images.rgb), ("labels", images.labels), ("depth", images.depth_mm))]
+                for job in jobs:
+                    job.result()
+
+            png_s = timed(full_png)
+        triangles = int(np.mean([len(m.faces) for m in liquids]))
+        gl = renderer.ctx.info.get("GL_RENDERER", "?")
+        renderer.release()
+    print(f"{gl}, {WIDTH}x{HEIGHT}, liquid ~{triangles} triangles, {n} frames each")
+    print(f"full set (rgb+labels+depth, read back): {1 / full_s:.1f} fps ({full_s * 1e3:.2f} ms)")
+    print(f"full set + 3 PNG writes:                {1 / png_s:.1f} fps ({png_s * 1e3:.2f} ms)")
+    print(f"plain one-pass colour render:           {1 / plain_s:.1f} fps ({plain_s * 1e3:.2f} ms)")
+    print(f"full / plain frame time: {full_s / plain_s:.2f}")
+    where = f"{WIDTH}x{HEIGHT}, {gl}, liquid ~{triangles} triangles"
+    record(results, {
+        "render_full_fps": (1 / full_s, "fps", f"rgb with refracting liquid + labels + depth, read back; {where}"),
+        "render_full_vs_plain_ratio": (full_s / plain_s, "ratio (frame time)",
+                                       f"plain one-pass colour render of the same scene, same run "
+                                       f"({1 / plain_s:.0f} fps)"),
+        "render_full_with_png_fps": (1 / png_s, "fps", "the full set plus writing its 3 PNGs (2 writer threads)"),
+    })
+
+
+if __name__ == "__main__":
+    main()
