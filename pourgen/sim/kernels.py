@@ -1,0 +1,503 @@
+"""Taichi kernels of the free-surface LBM (see :mod:`pourgen.sim.solver` for the method).
+
+Every kernel takes its arrays as taichi ndarrays and the grid size from their shapes, so
+one compiled kernel (cached on disk by taichi's offline cache) serves every grid size.
+Arrays are padded by one cell on every side: interior cells are 1..n per axis, the
+padding is solid wall (or, along periodic axes, never read: indices wrap).
+
+Each kernel writes only its own cell, and reads only neighbour values the kernel does not
+change, or flag bits that read the same before and after the change: results do not
+depend on the order threads run in (bit-identical runs on the CPU).
+"""
+
+import taichi as ti
+
+from pourgen.sim import lattice as L
+
+_C = L.C
+_W = L.W
+_OPP = L.OPP
+
+F19 = ti.types.ndarray(dtype=ti.types.vector(19, ti.f32), ndim=4)  # (2, X, Y, Z) buffers
+U8 = ti.types.ndarray(dtype=ti.u8, ndim=3)
+F32 = ti.types.ndarray(dtype=ti.f32, ndim=3)
+V3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.f32), ndim=3)
+I32 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+
+#: fill offset for interface conversions (Thuerey 2007): avoids flickering cells.
+KAPPA = 1e-3
+#: an interface cell without fluid neighbours and below this fill empties (lonely cell).
+LONELY_FILL = 0.1
+#: a fluid/interface density outside this range (or NaN) is a blow-up.
+RHO_MIN, RHO_MAX = 0.2, 5.0
+
+OBST_NONE = 0
+OBST_STATIC = 1  # static obstacles and the domain wall
+
+
+@ti.func
+def feq(rho, u):
+    """(19,) second-order equilibrium for density rho and velocity u."""
+    out = ti.Vector.zero(ti.f32, 19)
+    uu = u.dot(u)
+    for q in ti.static(range(19)):
+        cu = _C[q][0] * u[0] + _C[q][1] * u[1] + _C[q][2] * u[2]
+        out[q] = _W[q] * rho * (1.0 + 3.0 * cu + 4.5 * cu * cu - 1.5 * uu)
+    return out
+
+
+@ti.func
+def moments(fv):
+    """Density and momentum of a (19,) distribution vector."""
+    rho = 0.0
+    jx = 0.0
+    jy = 0.0
+    jz = 0.0
+    for q in ti.static(range(19)):
+        rho += fv[q]
+        if ti.static(_C[q][0] == 1):
+            jx += fv[q]
+        if ti.static(_C[q][0] == -1):
+            jx -= fv[q]
+        if ti.static(_C[q][1] == 1):
+            jy += fv[q]
+        if ti.static(_C[q][1] == -1):
+            jy -= fv[q]
+        if ti.static(_C[q][2] == 1):
+            jz += fv[q]
+        if ti.static(_C[q][2] == -1):
+            jz -= fv[q]
+    return rho, ti.Vector([jx, jy, jz])
+
+
+@ti.func
+def fluid_velocity(fv, g):
+    """Density and velocity of post-collision distributions under gravity g (along -z).
+
+    With Guo forcing the post-collision momentum is j + F, the physical one j + F / 2.
+    """
+    rho, j = moments(fv)
+    return rho, j / rho + ti.Vector([0.0, 0.0, 0.5 * g])
+
+
+@ti.func
+def nb(i, j, k, dx: ti.template(), dy: ti.template(), dz: ti.template(), n,
+       periodic: ti.template()):
+    """Index of the neighbour at offset (dx, dy, dz), wrapping periodic axes."""
+    a = i + dx
+    b = j + dy
+    c = k + dz
+    if ti.static(periodic[0] and dx != 0):
+        if a == 0:
+            a = n[0]
+        elif a == n[0] + 1:
+            a = 1
+    if ti.static(periodic[1] and dy != 0):
+        if b == 0:
+            b = n[1]
+        elif b == n[1] + 1:
+            b = 1
+    if ti.static(periodic[2] and dz != 0):
+        if c == 0:
+            c = n[2]
+        elif c == n[2] + 1:
+            c = 1
+    return a, b, c
+
+
+@ti.func
+def interior(flag: ti.template()):
+    """Interior cell counts (nx, ny, nz) of a padded array."""
+    return ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
+
+
+@ti.func
+def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
+    """TRT collision (magic parameter 1/4), Smagorinsky eddy viscosity, Guo gravity.
+
+    ``les_c`` is 18 C_s^2; tau = (tau0 + sqrt(tau0^2 + 18 C_s^2 |Pi_neq| sqrt2 / rho)) / 2
+    from the non-equilibrium momentum flux Pi_neq (Hou et al. 1996).
+    """
+    fe = feq(rho, u)
+    tau = tau0
+    if ti.static(les):
+        pxx = 0.0
+        pyy = 0.0
+        pzz = 0.0
+        pxy = 0.0
+        pxz = 0.0
+        pyz = 0.0
+        for q in ti.static(range(1, 19)):
+            d = fin[q] - fe[q]
+            cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
+            if ti.static(cx != 0):
+                pxx += d
+            if ti.static(cy != 0):
+                pyy += d
+            if ti.static(cz != 0):
+                pzz += d
+            if ti.static(cx * cy != 0):
+                pxy += float(cx * cy) * d
+            if ti.static(cx * cz != 0):
+                pxz += float(cx * cz) * d
+            if ti.static(cy * cz != 0):
+                pyz += float(cy * cz) * d
+        qn = ti.sqrt(2.0 * (pxx * pxx + pyy * pyy + pzz * pzz
+                            + 2.0 * (pxy * pxy + pxz * pxz + pyz * pyz)))
+        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn / rho))
+    w_p = 1.0 / tau
+    w_m = 1.0 / (0.25 / (tau - 0.5) + 0.5)
+    # Guo source for the force density F = (0, 0, -rho g), split into the symmetric and
+    # antisymmetric parts that relax with w_p and w_m
+    fz = -rho * g
+    uf = u[2] * fz
+    out = ti.Vector.zero(ti.f32, 19)
+    out[0] = fin[0] - w_p * (fin[0] - fe[0]) + (1.0 - 0.5 * w_p) * _W[0] * (-3.0 * uf)
+    for q in ti.static(range(1, 19, 2)):
+        p = ti.static(_OPP[q])
+        cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
+        cu = cx * u[0] + cy * u[1] + cz * u[2]
+        cf = cz * fz
+        s_plus = _W[q] * (9.0 * cu * cf - 3.0 * uf)
+        s_minus = _W[q] * 3.0 * cf
+        sym = -w_p * (0.5 * (fin[q] + fin[p]) - 0.5 * (fe[q] + fe[p])) \
+            + (1.0 - 0.5 * w_p) * s_plus
+        anti = -w_m * (0.5 * (fin[q] - fin[p]) - 0.5 * (fe[q] - fe[p])) \
+            + (1.0 - 0.5 * w_m) * s_minus
+        out[q] = fin[q] + sym + anti
+        out[p] = fin[p] + sym - anti
+    return out
+
+
+@ti.kernel
+def init_equilibrium(f: F19, rho: F32):
+    """Both buffers at rest with the given density."""
+    for b, i, j, k in ti.ndrange(f.shape[0], f.shape[1], f.shape[2], f.shape[3]):
+        f[b, i, j, k] = feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0]))
+
+
+@ti.kernel
+def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F32,
+                   rho_out: F32, wall_u: V3, bad: I32, tau0: ti.f32, les_c: ti.f32,
+                   g: ti.f32, les: ti.template(), free_surface: ti.template(),
+                   periodic: ti.template()):
+    """Pull-stream buffer ``src`` into buffer 1 - src and collide; mass exchange."""
+    n = interior(flag)
+    dst = 1 - src
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            fl = flag[i, j, k]
+            if fl & (L.FLUID | L.INTERFACE):
+                fo = f[src, i, j, k]  # own post-collision values of the last step
+                fin = ti.Vector.zero(ti.f32, 19)
+                fin[0] = fo[0]
+                gas_mask = 0
+                has_fluid = False
+                dm = 0.0
+                phi_self = phi[i, j, k]
+                is_interface = (fl & L.INTERFACE) != 0
+                gas_possible = False  # only interface cells border gas
+                if ti.static(free_surface):
+                    gas_possible = is_interface
+                for q in ti.static(range(1, 19)):
+                    p = ti.static(_OPP[q])
+                    a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
+                    fs = flag[a, b, c]
+                    if fs & L.SOLID:
+                        # bounce-back from a wall moving with wall_u (Ladd)
+                        uw = wall_u[a, b, c]
+                        cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
+                        fin[q] = fo[p] + 6.0 * _W[q] * cuw
+                    elif gas_possible and (fs & L.GAS) != 0:
+                        gas_mask |= ti.static(1 << q)
+                    else:
+                        v = f[src, a, b, c][q]
+                        fin[q] = v
+                        if ti.static(free_surface):
+                            if fs & L.FLUID:
+                                has_fluid = True
+                                dm += v - fo[p]
+                            elif is_interface:
+                                dm += 0.5 * (phi_self + phi[a, b, c]) * (v - fo[p])
+                            else:
+                                dm += v - fo[p]
+                if ti.static(free_surface):
+                    if gas_mask != 0:
+                        # gas side: reconstruct from the atmospheric density rho_A = 1
+                        _, u_o = fluid_velocity(fo, g)
+                        fa = feq(1.0, u_o)
+                        for q in ti.static(range(1, 19)):
+                            p = ti.static(_OPP[q])
+                            if gas_mask & ti.static(1 << q):
+                                fin[q] = fa[p] + fa[q] - fo[p]
+                rho, jm = moments(fin)
+                u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
+                if not (rho > RHO_MIN and rho < RHO_MAX):
+                    bad[0] = 1
+                f[dst, i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
+                rho_out[i, j, k] = rho
+                if ti.static(free_surface):
+                    # sum the small terms first: added one by one to m ~ 1 they would
+                    # round away systematically (a float32 mass leak)
+                    for q in ti.static(range(1, 19)):
+                        a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                        dm += massex[a, b, c]
+                    m = mass[i, j, k] + dm
+                    mass[i, j, k] = m
+                    if is_interface:
+                        if m > (1.0 + KAPPA) * rho or gas_mask == 0:
+                            flag[i, j, k] = ti.u8(L.IF)
+                        elif m < -KAPPA * rho or (not has_fluid and m < LONELY_FILL * rho):
+                            flag[i, j, k] = ti.u8(L.IG)
+
+
+@ti.kernel
+def surface_1(flag: U8, periodic: ti.template()):
+    """Gas next to a cell becoming fluid -> interface; such emptying cells stay interface."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            fl = flag[i, j, k]
+            if fl == L.GAS or fl == L.IG:
+                near = False
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    if flag[a, b, c] & L.TO_FLUID:
+                        near = True
+                if near:
+                    if fl == L.GAS:
+                        flag[i, j, k] = ti.u8(L.GI)
+                    else:
+                        flag[i, j, k] = ti.u8(L.INTERFACE)
+
+
+@ti.kernel
+def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template()):
+    """New interface cells: equilibrium of the neighbours' mean density and velocity.
+    Fluid next to a cell becoming gas -> interface."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            fl = flag[i, j, k]
+            if fl == L.GI:
+                rs = 0.0
+                us = ti.Vector([0.0, 0.0, 0.0])
+                cnt = 0
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    fn = flag[a, b, c]
+                    if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
+                        r, un = fluid_velocity(f[buf, a, b, c], g)
+                        rs += r
+                        us += un
+                        cnt += 1
+                rho_n = 1.0
+                u_n = ti.Vector([0.0, 0.0, 0.0])
+                if cnt > 0:
+                    rho_n = rs / cnt
+                    u_n = us / cnt
+                f[buf, i, j, k] = feq(rho_n, u_n)
+                rho[i, j, k] = rho_n
+            elif fl == L.FLUID:
+                near = False
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    if flag[a, b, c] & L.TO_GAS:
+                        near = True
+                if near:
+                    flag[i, j, k] = ti.u8(L.INTERFACE)
+
+
+@ti.func
+def final_liquid(fl):
+    """Will this flag be fluid or interface once the conversions are applied?"""
+    return ((fl & (L.FLUID | L.INTERFACE)) != 0 and (fl & L.TO_GAS) == 0) or (
+        fl & L.TO_INTERFACE) != 0
+
+
+@ti.kernel
+def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template()):
+    """Apply the conversions; mass outside [0, rho] is split among liquid neighbours."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            fl = flag[i, j, k]
+            if fl & L.SOLID:
+                massex[i, j, k] = 0.0
+            else:
+                r = rho[i, j, k]
+                m = mass[i, j, k]
+                ex = 0.0
+                ph = 0.0
+                if fl == L.FLUID or fl == L.IF:
+                    ex = m - r
+                    m = r
+                    ph = 1.0
+                    flag[i, j, k] = ti.u8(L.FLUID)
+                elif fl == L.INTERFACE or fl == L.GI:
+                    if m > r:
+                        ex = m - r
+                    elif m < 0.0:
+                        ex = m
+                    m = ti.min(ti.max(m, 0.0), r)
+                    ph = m / r
+                    flag[i, j, k] = ti.u8(L.INTERFACE)
+                else:  # gas, or interface becoming gas
+                    ex = m
+                    m = 0.0
+                    flag[i, j, k] = ti.u8(L.GAS)
+                cnt = 0
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    if final_liquid(flag[a, b, c]):
+                        cnt += 1
+                if cnt > 0:
+                    massex[i, j, k] = ex / cnt
+                else:
+                    massex[i, j, k] = 0.0
+                    m += ex  # nobody to take it: it stays here
+                mass[i, j, k] = m
+                phi[i, j, k] = ph
+
+
+@ti.kernel
+def effective_mass(flag: U8, mass: F32, massex: F32, out: ti.types.ndarray(dtype=ti.f32, ndim=3),
+                   periodic: ti.template()):
+    """Per-cell mass with the excess in flight already in the cells that take it in."""
+    n = interior(flag)
+    for i, j, k in ti.ndrange(n[0], n[1], n[2]):
+        a, b, c = i + 1, j + 1, k + 1
+        gathered = 0.0
+        if flag[a, b, c] & (L.FLUID | L.INTERFACE):
+            for q in ti.static(range(1, 19)):
+                x, y, z = nb(a, b, c, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                gathered += massex[x, y, z]
+        out[i, j, k] = mass[a, b, c] + gathered
+
+
+@ti.kernel
+def velocity(f: F19, buf: ti.i32, flag: U8, g: ti.f32,
+             out: ti.types.ndarray(dtype=ti.f32, ndim=4)):
+    """(nx, ny, nz, 3) lattice velocity of fluid/interface cells (0 elsewhere)."""
+    n = interior(flag)
+    for i, j, k in ti.ndrange(n[0], n[1], n[2]):
+        if flag[i + 1, j + 1, k + 1] & (L.FLUID | L.INTERFACE):
+            _, u = fluid_velocity(f[buf, i + 1, j + 1, k + 1], g)
+            for a in ti.static(range(3)):
+                out[i, j, k, a] = u[a]
+
+
+# ---------------------------------------------------------------------- moving obstacles
+@ti.kernel
+def absorb_excess(flag: U8, mass: F32, massex: F32, periodic: ti.template()):
+    """Liquid cells take in the excess mass handed out by the last surface_3."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            if flag[i, j, k] & (L.FLUID | L.INTERFACE):
+                gathered = 0.0
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    gathered += massex[a, b, c]
+                mass[i, j, k] = mass[i, j, k] + gathered
+
+
+@ti.kernel
+def classify_cover(occ: U8, code: ti.i32, obst: U8, transit: U8, wall_u: V3,
+                   rot_t: ti.types.matrix(3, 3, ti.f32), t: ti.types.vector(3, ti.f32),
+                   body_origin: ti.types.vector(3, ti.f32), inv_pitch: ti.f32,
+                   v: ti.types.vector(3, ti.f32), w: ti.types.vector(3, ti.f32),
+                   pivot: ti.types.vector(3, ti.f32)):
+    """Where obstacle ``code`` lies now: transit 1 newly covered, 2 uncovered, 3 stays.
+
+    Positions are in padded cell units (cell centre of index i at i + 0.5); the body
+    voxel of a cell is the nearest one to the centre carried into the body frame. The
+    wall velocity of covered cells is v + w x (x - pivot).
+    """
+    n = interior(obst)
+    dims = ti.Vector([occ.shape[0], occ.shape[1], occ.shape[2]])
+    for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+        x = ti.Vector([ti.cast(i, ti.f32), ti.cast(j, ti.f32), ti.cast(k, ti.f32)]) + 0.5
+        pb = rot_t @ (x - t)
+        vi = ti.cast(ti.floor((pb - body_origin) * inv_pitch + 0.5), ti.i32)
+        covered = False
+        if (vi >= 0).all() and (vi < dims).all():
+            covered = occ[vi[0], vi[1], vi[2]] != 0
+        ob = ti.cast(obst[i, j, k], ti.i32)
+        tr = 0
+        if covered and ob == OBST_NONE:
+            tr = 1
+        elif covered and ob == code:
+            tr = 3
+        elif (not covered) and ob == code:
+            tr = 2
+        transit[i, j, k] = ti.u8(tr)
+        if tr == 1 or tr == 3:
+            wall_u[i, j, k] = v + w.cross(x - pivot)
+
+
+@ti.kernel
+def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, obst: U8, transit: U8,
+                mass: F32, phi: F32, rho: F32, wall_u: V3, g: ti.f32,
+                periodic: ti.template()):
+    """Covered cells turn solid and keep their mass (held in the wall); uncovered cells
+    reopen as interface (equilibrium of their staying liquid neighbours) or gas."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            tr = transit[i, j, k]
+            if tr == 1:
+                flag[i, j, k] = ti.u8(L.SOLID)
+                obst[i, j, k] = ti.u8(code)
+                phi[i, j, k] = 0.0
+            elif tr == 2:
+                rs = 0.0
+                us = ti.Vector([0.0, 0.0, 0.0])
+                cnt = 0
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    if transit[a, b, c] == 0 and (flag[a, b, c] & (L.FLUID | L.INTERFACE)) != 0:
+                        r, un = fluid_velocity(f[buf, a, b, c], g)
+                        rs += r
+                        us += un
+                        cnt += 1
+                m = mass[i, j, k]
+                obst[i, j, k] = ti.u8(OBST_NONE)
+                wall_u[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
+                if cnt > 0 or m != 0.0:
+                    rho_n = 1.0
+                    u_n = ti.Vector([0.0, 0.0, 0.0])
+                    if cnt > 0:
+                        rho_n = rs / cnt
+                        u_n = us / cnt
+                    f[buf, i, j, k] = feq(rho_n, u_n)
+                    rho[i, j, k] = rho_n
+                    flag[i, j, k] = ti.u8(L.INTERFACE)
+                    phi[i, j, k] = ti.min(ti.max(m / rho_n, 0.0), 1.0)
+                else:
+                    rho[i, j, k] = 1.0
+                    flag[i, j, k] = ti.u8(L.GAS)
+                    phi[i, j, k] = 0.0
+
+
+@ti.kernel
+def share_held(code: ti.i32, flag: U8, obst: U8, mass: F32, massex: F32,
+               periodic: ti.template()):
+    """Mass held in obstacle ``code``'s cells goes out (as massex) to liquid neighbours;
+    with none it stays held. All other excess was absorbed before, so massex restarts."""
+    n = interior(flag)
+    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+        for k in range(1, n[2] + 1):
+            ex = 0.0
+            if ti.cast(obst[i, j, k], ti.i32) == code:
+                m = mass[i, j, k]
+                if m != 0.0:
+                    cnt = 0
+                    for q in ti.static(range(1, 19)):
+                        a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                        if flag[a, b, c] & (L.FLUID | L.INTERFACE):
+                            cnt += 1
+                    if cnt > 0:
+                        ex = m / cnt
+                        mass[i, j, k] = 0.0
+            massex[i, j, k] = ex

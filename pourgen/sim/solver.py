@@ -1,0 +1,525 @@
+"""Free-surface lattice-Boltzmann solver (D3Q19, TRT + Smagorinsky, Guo forcing) in Taichi.
+
+Method (Koerner et al. 2005; Thuerey 2007; the kernel split follows Lehmann's FluidX3D):
+
+* Cells are fluid, interface, gas or solid. Fluid and interface cells carry distributions
+  ``f`` (double-buffered, pull streaming), a mass ``m`` and a fill ``phi = m / rho``.
+* ``stream_collide``: pull the distributions; from solid neighbours by (moving-wall)
+  bounce-back, from gas neighbours reconstructed from the atmospheric density
+  (f_q = feq_q(1, u) + feq_opp(1, u) - f_opp). Mass moves across every fluid/interface
+  link as the difference of the two distributions travelling along it, weighted by the
+  mean fill for interface-interface links, and excess mass handed out in the previous
+  step is gathered. TRT collision (magic parameter 1/4) with a Smagorinsky eddy viscosity
+  and Guo's gravity source. Interface cells that over- or under-fill (offset ``kappa``),
+  and lonely ones (no gas neighbour / no fluid neighbour and almost empty), are flagged.
+* ``surface_1``: gas cells next to a cell becoming fluid become interface; interface
+  cells about to empty next to one stay interface.
+* ``surface_2``: new interface cells get the equilibrium of their neighbours' mean density
+  and velocity; fluid cells next to a cell becoming gas become interface.
+* ``surface_3``: conversions are applied; mass beyond [0, rho] (all of it for cells
+  becoming gas) is split evenly among the fluid/interface neighbours, who gather it in the
+  next ``stream_collide``; with no such neighbour it stays in the cell. Total mass is
+  therefore conserved up to float32 rounding.
+
+Every kernel writes only its own cell and reads neighbour data that the kernel does not
+change (or flag bits that mean the same before and after the change), so a CPU run is
+bit-identical run after run. Totals are taken in float64 numpy from the fields.
+
+Moving obstacles (:meth:`FreeSurfaceLBM.set_obstacle_pose`) are re-voxelised from a body
+frame occupancy grid; covered cells hand their mass to their liquid neighbours (or keep
+it, inside the wall, until a neighbour can take it), uncovered cells are refilled with
+the equilibrium of their neighbours, and walls carry their local rigid-body velocity in
+the bounce-back.
+"""
+
+
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pourgen.errors import UserError
+from pourgen.sim import lattice as L
+from pourgen.sim.voxelize import BodyGrid, body_grid, occupancy_at_pose
+from pourgen.units import Units
+
+try:
+    import taichi as ti
+except ImportError as exc:  # pragma: no cover - depends on the install
+    raise UserError("the solver needs taichi: pip install 'pourgen[sim]'") from exc
+
+from pourgen.sim import kernels as K  # noqa: E402  (after the taichi check)
+
+ARCHES = ("auto", "cpu", "cuda", "vulkan")
+_TAICHI_ARCH: str | None = None
+
+#: total mass may not drift further than this fraction (float32 rounding gives ~1e-6).
+MASS_RUNAWAY = 0.05
+#: every this many steps the mass is summed (float64) to catch a runaway.
+MASS_CHECK_EVERY = 64
+_FIRST_MOVING = 2
+
+
+class SimulationBlowUp(RuntimeError):
+    """The simulation produced NaN, an impossible density, or runaway mass."""
+
+
+def ensure_taichi(arch: str = "auto") -> str:
+    """Initialise taichi once per process; returns the arch in use ("cpu", "cuda", ...).
+
+    ``auto`` takes CUDA, then Vulkan, then the CPU. Asking for an arch that is not
+    available, or for another arch after the first initialisation, is a UserError.
+    """
+    global _TAICHI_ARCH
+    if arch not in ARCHES:
+        raise UserError(f"unknown arch {arch!r}; choose one of {', '.join(ARCHES)}")
+    if _TAICHI_ARCH is not None:
+        if arch not in ("auto", _TAICHI_ARCH):
+            raise UserError(f"taichi already runs on {_TAICHI_ARCH} in this process; "
+                            f"cannot switch to {arch}")
+        return _TAICHI_ARCH
+    cache = Path(os.environ.get("POURGEN_CACHE", Path.home() / ".cache" / "pourgen")) / "taichi"
+    cache.mkdir(parents=True, exist_ok=True)
+    wanted = {"cpu": [ti.cpu], "cuda": [ti.cuda], "vulkan": [ti.vulkan],
+              "auto": [ti.cuda, ti.vulkan, ti.cpu]}[arch]
+    for a in wanted:
+        try:
+            ti.init(arch=a, default_fp=ti.f32, offline_cache=True,
+                    offline_cache_file_path=str(cache), log_level=ti.WARN)
+        except Exception:  # noqa: BLE001 - taichi raises assorted errors per backend
+            continue
+        got = ti.lang.impl.current_cfg().arch
+        name = {ti.cpu: "cpu", ti.x64: "cpu", ti.arm64: "cpu", ti.cuda: "cuda",
+                ti.vulkan: "vulkan"}.get(got, str(got))
+        if got == a or (a == ti.cpu and name == "cpu"):
+            _TAICHI_ARCH = name
+            return name
+        ti.reset()
+    raise UserError(f"taichi arch {arch!r} is not available on this machine")
+
+
+@dataclass
+class _Moving:
+    """A registered moving obstacle (solver-internal bookkeeping)."""
+
+    grid: BodyGrid
+    occ: object  # taichi u8 ndarray holding grid.occupancy
+    code: int  # its value in the obstacle-id array
+    pose: np.ndarray  # (4, 4) current pose, body -> world
+    pose_step: int  # step count when the pose was set
+
+
+class FreeSurfaceLBM:
+    """A free-surface LBM scene on a regular grid; z is up, gravity along -z.
+
+    Cell (i, j, k) has its centre at ``origin_m + (index + 0.5) * dx``. The grid is
+    closed by solid walls (halfway bounce-back) except along ``periodic`` axes.
+
+    Build the scene (liquid, obstacles), then :meth:`step`. Arrays leave the solver as
+    numpy, shape (nx, ny, nz, ...).
+
+    Args:
+        units: grid and step (:class:`pourgen.units.Units`).
+        origin_m: world position of the grid's low corner, metres.
+        arch: "auto" | "cpu" | "cuda" | "vulkan".
+        smagorinsky: Smagorinsky constant C_s of the LES eddy viscosity (0 = off). At
+            water's viscosity tau is within 1e-4 of 1/2 and the eddy viscosity is what
+            keeps the surface stable: 0.1 held a sloshing tank that 0.02 did not.
+        free_surface: False runs the plain single-phase LBM (every open cell is fluid).
+        periodic: per axis, wrap around instead of a wall.
+    """
+
+    def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
+                 smagorinsky: float = 0.1, free_surface: bool = True,
+                 periodic: tuple = (False, False, False)):
+        if not smagorinsky >= 0:
+            raise UserError(f"smagorinsky constant must be >= 0, got {smagorinsky}")
+        if len(periodic) != 3:
+            raise UserError(f"periodic must name three axes, got {periodic}")
+        self.arch = ensure_taichi(arch)
+        self.units = units
+        self.origin_m = np.asarray(origin_m, dtype=np.float64).reshape(3)
+        self.smagorinsky = float(smagorinsky)
+        self.free_surface = bool(free_surface)
+        self.periodic = tuple(bool(p) for p in periodic)
+        self.shape = tuple(int(n) for n in units.shape)
+        self._tau0 = float(units.tau)
+        self._g = float(units.gravity_lattice)
+        self._les_c = 18.0 * self.smagorinsky**2
+        nx, ny, nz = self.shape
+        padded = (nx + 2, ny + 2, nz + 2)
+        self._f = ti.Vector.ndarray(19, ti.f32, shape=(2,) + padded)
+        self._flag = ti.ndarray(ti.u8, shape=padded)
+        self._mass = ti.ndarray(ti.f32, shape=padded)
+        self._massex = ti.ndarray(ti.f32, shape=padded)
+        self._phi = ti.ndarray(ti.f32, shape=padded)
+        self._rho = ti.ndarray(ti.f32, shape=padded)
+        self._obst = ti.ndarray(ti.u8, shape=padded)
+        self._transit = ti.ndarray(ti.u8, shape=padded)
+        self._wall_u = ti.Vector.ndarray(3, ti.f32, shape=padded)
+        self._bad = ti.ndarray(ti.i32, shape=(1,))
+        self._cur = 0  # which buffer of _f holds the current distributions
+        self.steps = 0
+        self._started = False
+        self._mass0 = 0.0
+        self._fill_init = np.zeros(self.shape, dtype=np.float32)
+        self._static_solid = np.zeros(self.shape, dtype=bool)
+        self._moving: dict = {}
+
+    # ------------------------------------------------------------------ scene building
+    @property
+    def time_s(self) -> float:
+        """Simulated time, seconds."""
+        return self.steps * self.units.dt_s
+
+    def _require_setup(self, what: str) -> None:
+        if self._started:
+            raise UserError(f"{what} must be called before the first step")
+
+    def add_liquid_box(self, lo_m, hi_m) -> None:
+        """Fill the axis-aligned box [lo_m, hi_m] (world metres) with liquid at rest.
+
+        Cells the box covers partly get the covered fraction as their fill, so the
+        liquid volume equals the box's volume (inside the grid, outside obstacles).
+        """
+        self._require_setup("add_liquid_box")
+        lo = np.asarray(lo_m, dtype=np.float64) - self.origin_m
+        hi = np.asarray(hi_m, dtype=np.float64) - self.origin_m
+        if lo.shape != (3,) or hi.shape != (3,) or np.any(hi <= lo):
+            raise UserError(f"liquid box needs lo < hi on every axis, got {lo_m} .. {hi_m}")
+        dx = self.units.dx_m
+        cover = []
+        for a, n in enumerate(self.shape):
+            edges = np.arange(n + 1) * dx
+            c = np.clip(np.minimum(edges[1:], hi[a]) - np.maximum(edges[:-1], lo[a]), 0, None)
+            cover.append(c / dx)
+        frac = cover[0][:, None, None] * cover[1][None, :, None] * cover[2][None, None, :]
+        self._fill_init = np.clip(self._fill_init + frac.astype(np.float32), 0.0, 1.0)
+
+    def add_liquid_mask(self, mask) -> None:
+        """Fill the cells where ``mask`` (nx, ny, nz) bool is True with liquid at rest."""
+        self._require_setup("add_liquid_mask")
+        mask = np.asarray(mask)
+        if mask.shape != self.shape:
+            raise UserError(f"liquid mask has shape {mask.shape}, the grid is {self.shape}")
+        self._fill_init[mask.astype(bool)] = 1.0
+
+    def _body(self, mesh) -> BodyGrid:
+        # a third of a cell: the voxelised wall is at most a sixth of a cell too thick
+        return body_grid(mesh, pitch_m=self.units.dx_m / 3.0)
+
+    def add_static_obstacle(self, mesh, pose_4x4=None) -> None:
+        """Voxelise a trimesh at ``pose_4x4`` (body -> world; default identity) as solid."""
+        self._require_setup("add_static_obstacle")
+        pose = np.eye(4) if pose_4x4 is None else np.asarray(pose_4x4, dtype=np.float64)
+        occ = occupancy_at_pose(self._body(mesh), pose, self.shape, self.origin_m,
+                                self.units.dx_m)
+        self._static_solid |= occ
+
+    def add_moving_obstacle(self, name: str, mesh, pose_4x4=None) -> None:
+        """Register an obstacle that :meth:`set_obstacle_pose` moves; placed at ``pose_4x4``."""
+        self._require_setup("add_moving_obstacle")
+        if name in self._moving:
+            raise UserError(f"a moving obstacle named {name!r} is already registered")
+        code = _FIRST_MOVING + len(self._moving)
+        if code > 255:
+            raise UserError("at most 254 moving obstacles")
+        pose = np.eye(4) if pose_4x4 is None else np.asarray(pose_4x4, dtype=np.float64)
+        if pose.shape != (4, 4):
+            raise UserError(f"obstacle pose must be a 4x4 matrix, got shape {pose.shape}")
+        grid = self._body(mesh)
+        occ = ti.ndarray(ti.u8, shape=grid.occupancy.shape)
+        occ.from_numpy(grid.occupancy.astype(np.uint8))
+        self._moving[name] = _Moving(grid=grid, occ=occ, code=code, pose=pose, pose_step=0)
+
+    def obstacle_names(self) -> list:
+        """Names of the registered moving obstacles."""
+        return list(self._moving)
+
+    # ------------------------------------------------------------------ initial state
+    def _start(self) -> None:
+        """Turn the scene description into the initial fields (once)."""
+        if self._started:
+            return
+        self._started = True
+        solid = self._static_solid.copy()
+        obst = np.where(solid, K.OBST_STATIC, K.OBST_NONE).astype(np.uint8)
+        for mv in self._moving.values():
+            occ = occupancy_at_pose(mv.grid, mv.pose, self.shape, self.origin_m,
+                                    self.units.dx_m)
+            free = occ & (obst == K.OBST_NONE)
+            obst[free] = mv.code
+            solid |= free
+        if self.free_surface:
+            fill = np.where(solid, 0.0, self._fill_init.astype(np.float64))
+        else:
+            fill = np.where(solid, 0.0, 1.0)
+        liquid = fill > 0
+        gas = ~liquid & ~solid
+        fluid = liquid & (fill >= 1.0) & ~L.neighbour_any(gas, self.periodic)
+        interface = liquid & ~fluid
+        rho = self._hydrostatic_density(fill, liquid)
+        flags = np.full(self.shape, L.GAS, dtype=np.uint8)
+        flags[fluid] = L.FLUID
+        flags[interface] = L.INTERFACE
+        flags[solid] = L.SOLID
+        mass = np.where(fluid, rho, np.where(interface, fill * rho, 0.0))
+        phi = np.where(fluid, 1.0, np.where(interface, fill, 0.0))
+        self._flag.from_numpy(self._pad(flags, L.SOLID, np.uint8))
+        self._obst.from_numpy(self._pad(obst, K.OBST_STATIC, np.uint8))
+        self._mass.from_numpy(self._pad(mass, 0.0, np.float32))
+        self._phi.from_numpy(self._pad(phi, 0.0, np.float32))
+        self._rho.from_numpy(self._pad(np.where(solid, 1.0, rho), 1.0, np.float32))
+        self._massex.fill(0.0)
+        self._wall_u.fill(0.0)
+        self._transit.fill(0)
+        self._bad.fill(0)
+        K.init_equilibrium(self._f, self._rho)
+        self._cur = 0
+        self._mass0 = self.total_mass()
+
+    def _pad(self, a: np.ndarray, value, dtype) -> np.ndarray:
+        nx, ny, nz = self.shape
+        p = np.full((nx + 2, ny + 2, nz + 2), value, dtype=dtype)
+        p[1:-1, 1:-1, 1:-1] = a
+        return p
+
+    def _hydrostatic_density(self, fill: np.ndarray, liquid: np.ndarray) -> np.ndarray:
+        """Density 1 + 3 g depth of liquid at rest (depth in cells to the local surface)."""
+        nx, ny, nz = self.shape
+        rho = np.ones(self.shape, dtype=np.float64)
+        if self.periodic[2] or self._g == 0.0:
+            return rho
+        above = np.zeros((nx, ny), dtype=np.float64)  # fill of the liquid run above
+        for k in range(nz - 1, -1, -1):
+            f = fill[:, :, k]
+            wet = liquid[:, :, k]
+            above = np.where(wet, above, 0.0)  # a dry cell ends the run
+            rho[:, :, k] = np.where(wet, 1.0 + 3.0 * self._g * np.maximum(above + f - 0.5, 0.0),
+                                    1.0)
+            above = above + np.where(wet, f, 0.0)
+        return rho
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps. Raises :class:`SimulationBlowUp` naming the step."""
+        self._start()
+        per = self.periodic
+        for _ in range(int(n)):
+            src = self._cur
+            K.stream_collide(self._f, src, self._flag, self._mass, self._massex, self._phi,
+                             self._rho, self._wall_u, self._bad, self._tau0, self._les_c,
+                             self._g, self._les_c > 0.0, self.free_surface, per)
+            dst = 1 - src
+            if self.free_surface:
+                K.surface_1(self._flag, per)
+                K.surface_2(self._f, dst, self._flag, self._rho, self._g, per)
+                K.surface_3(self._flag, self._mass, self._massex, self._phi, self._rho, per)
+            self._cur = dst
+            self.steps += 1
+            if self._bad[0]:
+                raise SimulationBlowUp(
+                    f"simulation blew up at step {self.steps} (t = {self.time_s:.4g} s): "
+                    f"density left [{K.RHO_MIN}, {K.RHO_MAX}] or became NaN; lower the "
+                    "lattice speed limit, refine the grid or raise the Smagorinsky constant")
+            if self.free_surface and self.steps % MASS_CHECK_EVERY == 0:
+                self._check_mass()
+
+    def _check_mass(self) -> None:
+        m = self.total_mass()
+        m0 = self._mass0
+        if not math.isfinite(m) or (m0 > 0 and abs(m - m0) > MASS_RUNAWAY * m0):
+            raise SimulationBlowUp(
+                f"simulation blew up at step {self.steps} (t = {self.time_s:.4g} s): total "
+                f"mass {m:.6g} against {m0:.6g} at the start")
+
+    # ------------------------------------------------------------------ moving obstacles
+    def set_obstacle_pose(self, name: str, pose_4x4, linear_velocity_m_s=None,
+                          angular_velocity_rad_s=None, pivot_m=None) -> None:
+        """Move a registered obstacle to ``pose_4x4`` (body -> world) now.
+
+        The walls move at v + w x (x - pivot) (SI; pivot defaults to the pose's origin).
+        Without velocities they are derived from the previous pose and the steps since
+        it was set (zero if no step passed). Move less than a cell per call.
+
+        Cells the body newly covers hand their liquid mass to their liquid neighbours
+        (or hold it inside the wall until a neighbour can take it); cells it uncovers
+        reopen as interface cells initialised from their liquid neighbours, or as gas.
+        """
+        if name not in self._moving:
+            raise UserError(f"no moving obstacle named {name!r}; registered: "
+                            f"{', '.join(self._moving) or 'none'}")
+        mv = self._moving[name]
+        pose = np.asarray(pose_4x4, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise UserError(f"obstacle pose must be a finite 4x4 matrix, got {pose_4x4!r}")
+        if not self._started:
+            mv.pose = pose
+            mv.pose_step = self.steps
+            return
+        dt = self.units.dt_s
+        dx = self.units.dx_m
+        pivot = pose[:3, 3] if pivot_m is None else np.asarray(pivot_m, dtype=np.float64)
+        if linear_velocity_m_s is None and angular_velocity_rad_s is None:
+            elapsed = (self.steps - mv.pose_step) * dt
+            v, w = (_rigid_velocity(mv.pose, pose, elapsed) if elapsed > 0
+                    else (np.zeros(3), np.zeros(3)))
+            pivot = pose[:3, 3]
+        else:
+            v = np.zeros(3) if linear_velocity_m_s is None else np.asarray(
+                linear_velocity_m_s, dtype=np.float64)
+            w = np.zeros(3) if angular_velocity_rad_s is None else np.asarray(
+                angular_velocity_rad_s, dtype=np.float64)
+
+        def cells(p):  # world metres -> padded cell coordinates
+            return ((np.asarray(p, dtype=np.float64) - self.origin_m) / dx + 1.0).tolist()
+
+        per = self.periodic
+        K.absorb_excess(self._flag, self._mass, self._massex, per)
+        K.classify_cover(mv.occ, mv.code, self._obst, self._transit, self._wall_u,
+                         ti.Matrix(pose[:3, :3].T.tolist()), ti.Vector(cells(pose[:3, 3])),
+                         ti.Vector((mv.grid.origin_m / dx).tolist()), dx / mv.grid.pitch_m,
+                         ti.Vector((v * dt / dx).tolist()), ti.Vector((w * dt).tolist()),
+                         ti.Vector(cells(pivot)))
+        K.apply_cover(self._f, self._cur, mv.code, self._flag, self._obst, self._transit,
+                      self._mass, self._phi, self._rho, self._wall_u, self._g, per)
+        K.share_held(mv.code, self._flag, self._obst, self._mass, self._massex, per)
+        mv.pose = pose
+        mv.pose_step = self.steps
+
+    def obstacle_mask(self, name: str) -> np.ndarray:
+        """(nx, ny, nz) bool: the cells obstacle ``name`` covers now."""
+        self._start()
+        if name not in self._moving:
+            raise UserError(f"no moving obstacle named {name!r}")
+        return self._interior(self._obst) == self._moving[name].code
+
+    # ------------------------------------------------------------------ read-out
+    def _interior(self, arr) -> np.ndarray:
+        return arr.to_numpy()[1:-1, 1:-1, 1:-1]
+
+    def fill_fraction(self) -> np.ndarray:
+        """(nx, ny, nz) float32 in [0, 1]: 1 fluid, m/rho interface, 0 gas and solid."""
+        self._start()
+        return np.clip(self._interior(self._phi), 0.0, 1.0).astype(np.float32)
+
+    def mass_field(self) -> np.ndarray:
+        """(nx, ny, nz) float32 liquid mass per cell (lattice units, 1 = a full cell at
+        atmospheric density); excess mass in flight between steps is counted in the
+        cells that take it in, mass held inside moving walls in the wall cells."""
+        self._start()
+        out = np.zeros(self.shape, dtype=np.float32)
+        K.effective_mass(self._flag, self._mass, self._massex, out, self.periodic)
+        return out
+
+    def total_mass(self) -> float:
+        """Total liquid mass in lattice units, summed in float64."""
+        return float(np.sum(self.mass_field(), dtype=np.float64))
+
+    def liquid_volume_m3(self) -> float:
+        """Liquid volume at the reference (atmospheric) density: mass * dx^3.
+
+        Exactly conserved; at the start it exceeds the geometric volume of the liquid by
+        its hydrostatic compression, 3 g h / 2 in lattice units (well under 1 %)."""
+        return self.total_mass() * self.units.dx_m**3
+
+    def liquid_volume_in_mask(self, mask) -> float:
+        """Liquid volume (m^3, at reference density) in the cells where ``mask`` is True."""
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != self.shape:
+            raise UserError(f"mask has shape {mask.shape}, the grid is {self.shape}")
+        return float(np.sum(self.mass_field()[mask], dtype=np.float64)) * self.units.dx_m**3
+
+    def cell_types(self) -> np.ndarray:
+        """(nx, ny, nz) uint8: lattice.CELL_GAS / CELL_FLUID / CELL_INTERFACE / CELL_SOLID."""
+        self._start()
+        fl = self._interior(self._flag)
+        out = np.full(fl.shape, L.CELL_GAS, dtype=np.uint8)
+        out[(fl & L.FLUID) != 0] = L.CELL_FLUID
+        out[(fl & L.INTERFACE) != 0] = L.CELL_INTERFACE
+        out[(fl & L.SOLID) != 0] = L.CELL_SOLID
+        return out
+
+    def density(self) -> np.ndarray:
+        """(nx, ny, nz) float32 lattice density (1 = atmospheric); 0 where no liquid."""
+        self._start()
+        rho = self._interior(self._rho)
+        fl = self._interior(self._flag)
+        return np.where((fl & (L.FLUID | L.INTERFACE)) != 0, rho, 0.0).astype(np.float32)
+
+    def velocity_m_s(self) -> np.ndarray:
+        """(nx, ny, nz, 3) float32 liquid velocity in m/s (0 in gas and solid cells)."""
+        self._start()
+        out = np.zeros(self.shape + (3,), dtype=np.float32)
+        K.velocity(self._f, self._cur, self._flag, self._g, out)
+        return out * np.float32(self.units.dx_m / self.units.dt_s)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Every array needed to resume bit-identically (numpy; poses per obstacle)."""
+        self._start()
+        d = {
+            "f": self._f.to_numpy()[self._cur],
+            "flag": self._flag.to_numpy(),
+            "mass": self._mass.to_numpy(),
+            "massex": self._massex.to_numpy(),
+            "phi": self._phi.to_numpy(),
+            "rho": self._rho.to_numpy(),
+            "obst": self._obst.to_numpy(),
+            "wall_u": self._wall_u.to_numpy(),
+            "steps": np.array(self.steps, dtype=np.int64),
+            "mass0": np.array(self._mass0, dtype=np.float64),
+            "shape": np.array(self.shape, dtype=np.int64),
+        }
+        for name, mv in self._moving.items():
+            d[f"pose/{name}"] = mv.pose.copy()
+            d[f"pose_step/{name}"] = np.array(mv.pose_step, dtype=np.int64)
+        return d
+
+    def load_state_dict(self, d: dict) -> None:
+        """Restore a :meth:`state_dict` into a solver built with the same scene."""
+        if tuple(np.asarray(d["shape"]).tolist()) != self.shape:
+            raise UserError(f"checkpoint grid {tuple(np.asarray(d['shape']).tolist())} does "
+                            f"not match this grid {self.shape}")
+        for name in self._moving:
+            if f"pose/{name}" not in d:
+                raise UserError(f"checkpoint lacks the pose of moving obstacle {name!r}")
+        self._started = True
+        f = np.asarray(d["f"], dtype=np.float32)
+        self._f.from_numpy(np.stack([f, f]))
+        self._cur = 0
+        self._flag.from_numpy(np.asarray(d["flag"], dtype=np.uint8))
+        self._mass.from_numpy(np.asarray(d["mass"], dtype=np.float32))
+        self._massex.from_numpy(np.asarray(d["massex"], dtype=np.float32))
+        self._phi.from_numpy(np.asarray(d["phi"], dtype=np.float32))
+        self._rho.from_numpy(np.asarray(d["rho"], dtype=np.float32))
+        self._obst.from_numpy(np.asarray(d["obst"], dtype=np.uint8))
+        self._wall_u.from_numpy(np.asarray(d["wall_u"], dtype=np.float32))
+        self._transit.fill(0)
+        self._bad.fill(0)
+        self.steps = int(d["steps"])
+        self._mass0 = float(d["mass0"])
+        for name, mv in self._moving.items():
+            mv.pose = np.asarray(d[f"pose/{name}"], dtype=np.float64)
+            mv.pose_step = int(d[f"pose_step/{name}"])
+
+
+def _rigid_velocity(pose_a: np.ndarray, pose_b: np.ndarray, elapsed_s: float):
+    """Linear velocity of pose_b's origin and angular velocity, from pose_a to pose_b."""
+    v = (pose_b[:3, 3] - pose_a[:3, 3]) / elapsed_s
+    r = pose_b[:3, :3] @ pose_a[:3, :3].T
+    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
+    angle = math.acos(cos)
+    if angle < 1e-12:
+        return v, np.zeros(3)
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    norm = np.linalg.norm(axis)
+    if norm < 1e-12:  # 180 degrees: axis from the symmetric part
+        vals, vecs = np.linalg.eigh((r + r.T) / 2.0)
+        axis = vecs[:, np.argmax(vals)]
+    else:
+        axis = axis / norm
+    return v, axis * angle / elapsed_s

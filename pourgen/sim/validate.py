@@ -1,0 +1,319 @@
+"""Physics validation scenes for the free-surface solver, each writing CSV, PNG and meta.json.
+
+Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
+
+* ``still-water``: a half-full tank at rest must stay at rest (max speed, surface drift,
+  mass drift over time).
+* ``sloshing``: a closed tank released from a tilted surface; surface height at both end
+  walls and mass over time; the sloshing period against linear theory,
+  omega^2 = g k tanh(k h), k = pi / L.
+* ``dam-break``: a water column of width a and height 2a on a dry floor against a wall,
+  released at t = 0; the leading edge against Martin & Moyce (1952).
+* ``poiseuille``: body-force-driven channel flow between two walls (plain LBM) against
+  the parabolic profile u(x) = g x (H - x) / (2 nu).
+
+Each returns a dict of figures (also in ``meta.json``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pourgen.errors import UserError
+
+CASES = ("still-water", "sloshing", "dam-break", "poiseuille")
+SIZES = ("small", "full")
+
+#: Martin, J. C. & Moyce, W. J. (1952). Part IV. An experimental study of the collapse of
+#: liquid columns on a rigid horizontal plane. Phil. Trans. R. Soc. Lond. A 244, 312-324,
+#: Table 2: surge front of a square column (a = 2.25 in, height 2a, n^2 = 2), in their
+#: dimensionless variables T = t sqrt(2 g / a), Z = front / a.
+MARTIN_MOYCE_T = (0.41, 0.84, 1.19, 1.43, 1.63, 1.83, 1.98, 2.20, 2.32, 2.51, 2.65, 2.83,
+                  2.98, 3.11, 3.33)
+MARTIN_MOYCE_Z = (1.11, 1.22, 1.44, 1.67, 1.89, 2.11, 2.33, 2.56, 2.78, 3.00, 3.22, 3.44,
+                  3.67, 3.89, 4.11)
+MARTIN_MOYCE_A_M = 2.25 * 0.0254
+
+
+def run_case(case: str, out_dir: Path, size: str = "small", arch: str = "auto") -> dict:
+    """Run one validation case into ``out_dir``; returns its figures."""
+    if case not in CASES:
+        raise UserError(f"unknown validation case {case!r}; cases: {', '.join(CASES)}")
+    if size not in SIZES:
+        raise UserError(f"unknown size {size!r}; sizes: {', '.join(SIZES)}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fn = {"still-water": _still_water, "sloshing": _sloshing, "dam-break": _dam_break,
+          "poiseuille": _poiseuille}[case]
+    t0 = time.perf_counter()
+    figures, meta = fn(out_dir, size, arch)
+    meta.update({"case": case, "size": size, "wall_time_s": time.perf_counter() - t0,
+                 "figures": figures})
+    (out_dir / "meta.json").write_text(json.dumps(meta, indent=2, default=_jsonable) + "\n")
+    return figures
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x))
+
+
+def _write_csv(path: Path, header: list[str], rows) -> None:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in r])
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _solver(units, arch, **kw):
+    from pourgen.sim.solver import FreeSurfaceLBM
+
+    return FreeSurfaceLBM(units=units, arch=arch, **kw)
+
+
+def _column_height(fill: np.ndarray, dx: float) -> np.ndarray:
+    """(nx, ny) liquid height per column, metres: the column's total fill times dx."""
+    return fill.sum(axis=2, dtype=np.float64) * dx
+
+
+# ---------------------------------------------------------------------- still water
+def _still_water(out: Path, size: str, arch: str):
+    from pourgen.units import Units
+
+    n, duration = (24, 0.5) if size == "small" else (64, 2.0)
+    box = (0.1, 0.05, 0.1)
+    depth = 0.05
+    units = Units.from_resolution(box, n, max_speed_m_s=0.5)
+    s = _solver(units, arch)
+    s.add_liquid_box((0, 0, 0), (box[0], box[1], depth))
+    m0 = s.total_mass()
+    h0 = _column_height(s.fill_fraction(), units.dx_m).mean()
+    rows = []
+    samples = 25
+    per = max(1, units.steps_for(duration) // samples)
+    for _ in range(samples + 1):
+        speed = float(np.linalg.norm(s.velocity_m_s(), axis=-1).max())
+        h = float(_column_height(s.fill_fraction(), units.dx_m).mean())
+        m = s.total_mass()
+        rows.append((s.time_s, speed, h - h0, (m - m0) / m0))
+        if len(rows) <= samples:
+            s.step(per)
+    _write_csv(out / "still_water.csv", ["t_s", "max_speed_m_s", "surface_drift_m",
+                                         "mass_drift"], rows)
+    arr = np.array(rows)
+    plt = _pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax[0].plot(arr[:, 0], arr[:, 1] * 1e3)
+    ax[0].set_xlabel("t [s]")
+    ax[0].set_ylabel("max speed [mm/s]")
+    ax[1].plot(arr[:, 0], arr[:, 2] * 1e6, label="surface drift [um]")
+    ax[1].plot(arr[:, 0], arr[:, 3] * 1e6, label="mass drift [ppm]")
+    ax[1].set_xlabel("t [s]")
+    ax[1].legend()
+    fig.suptitle(f"still water, {units.describe()}", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "still_water.png", dpi=120)
+    plt.close(fig)
+    figures = {"max_speed_m_s": float(arr[1:, 1].max()),
+               "final_max_speed_m_s": float(arr[-1, 1]),
+               "max_surface_drift_m": float(np.abs(arr[:, 2]).max()),
+               "max_abs_mass_drift": float(np.abs(arr[:, 3]).max()),
+               "steps": s.steps}
+    return figures, {"units": units.as_dict(), "depth_m": depth, "tank_m": list(box)}
+
+
+# ---------------------------------------------------------------------- sloshing
+def _sloshing(out: Path, size: str, arch: str):
+    from pourgen.units import Units
+
+    n, duration = (32, 1.0) if size == "small" else (96, 1.5)
+    length, width, height = 0.1, 0.1 / 8, 0.1
+    depth, amp = 0.05, 0.005
+    g = 9.81
+    units = Units.from_resolution((length, width, height), n, max_speed_m_s=0.5)
+    s = _solver(units, arch, periodic=(False, True, False))
+    nx, ny, nz = units.shape
+    dx = units.dx_m
+    x = (np.arange(nx) + 0.5) * dx
+    z = (np.arange(nz) + 0.5) * dx
+    surface = depth + amp * np.cos(math.pi * x / length)  # higher at x = 0
+    mask = np.broadcast_to((z[None, :] < surface[:, None])[:, None, :], (nx, ny, nz))
+    s.add_liquid_mask(mask)
+    m0 = s.total_mass()
+    k = math.pi / length
+    omega = math.sqrt(g * k * math.tanh(k * depth))
+    period_theory = 2 * math.pi / omega
+    samples = 120
+    per = max(1, units.steps_for(duration) // samples)
+    rows = []
+    for i in range(samples + 1):
+        h = _column_height(s.fill_fraction(), dx).mean(axis=1)
+        rows.append((s.time_s, float(h[0]), float(h[-1]), (s.total_mass() - m0) / m0))
+        if i < samples:
+            s.step(per)
+    _write_csv(out / "sloshing.csv", ["t_s", "height_left_m", "height_right_m", "mass_drift"],
+               rows)
+    arr = np.array(rows)
+    diff = arr[:, 1] - arr[:, 2]
+    period = _period_from_crossings(arr[:, 0], diff - diff.mean())
+    plt = _pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax[0].plot(arr[:, 0], arr[:, 1] * 1e3, label="left wall")
+    ax[0].plot(arr[:, 0], arr[:, 2] * 1e3, label="right wall")
+    tt = np.linspace(0, arr[-1, 0], 400)
+    ax[0].plot(tt, (depth + amp * 8 / math.pi**2 * np.cos(omega * tt)) * 1e3, "k:", lw=0.8,
+               label="linear theory (first mode)")
+    ax[0].set_xlabel("t [s]")
+    ax[0].set_ylabel("surface height [mm]")
+    ax[0].legend(fontsize=7)
+    ax[1].plot(arr[:, 0], arr[:, 3] * 1e6)
+    ax[1].set_xlabel("t [s]")
+    ax[1].set_ylabel("mass drift [ppm]")
+    fig.suptitle(f"sloshing: period {period:.4f} s (theory {period_theory:.4f} s)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "sloshing.png", dpi=120)
+    plt.close(fig)
+    figures = {"period_s": period, "period_theory_s": period_theory,
+               "period_rel_error": (period - period_theory) / period_theory
+               if math.isfinite(period) else float("nan"),
+               "max_abs_mass_drift": float(np.abs(arr[:, 3]).max()), "steps": s.steps}
+    return figures, {"units": units.as_dict(), "depth_m": depth, "amplitude_m": amp,
+                     "tank_m": [length, width, height]}
+
+
+def _period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
+    """Mean period from the downward zero crossings of y(t) (linear interpolation)."""
+    tc = []
+    for i in range(len(y) - 1):
+        if y[i] > 0 >= y[i + 1]:
+            tc.append(t[i] + (t[i + 1] - t[i]) * y[i] / (y[i] - y[i + 1]))
+    if len(tc) < 2:
+        return float("nan")
+    return float((tc[-1] - tc[0]) / (len(tc) - 1))
+
+
+# ---------------------------------------------------------------------- dam break
+def dam_break_front(fill: np.ndarray, dx: float) -> float:
+    """Leading edge, metres from the back wall (x = 0): the liquid length along the floor.
+
+    The bottom layer's fill (averaged across y) summed along x from the wall up to the
+    first dry cell, so partly filled interface cells count by their fill.
+    """
+    row = fill[:, :, 0].mean(axis=1)
+    dry = np.nonzero(row <= 0.0)[0]
+    end = int(dry[0]) if len(dry) else len(row)
+    return float(row[:end].sum()) * dx
+
+
+def _dam_break(out: Path, size: str, arch: str):
+    from pourgen.units import Units
+
+    cells_a = 12 if size == "small" else 40
+    a = MARTIN_MOYCE_A_M
+    g = 9.81
+    length, height = 5.0 * a, 2.5 * a
+    dx = a / cells_a
+    width = 4 * dx
+    units = Units.from_resolution((length, width, height), int(round(length / dx)),
+                                  max_speed_m_s=2.0, gravity_m_s2=g)
+    s = _solver(units, arch, periodic=(False, True, False))
+    s.add_liquid_box((0.0, 0.0, 0.0), (a, width, 2 * a))
+    m0 = s.total_mass()
+    t_end = 3.4 * math.sqrt(a / (2 * g))
+    samples = 68
+    per = max(1, units.steps_for(t_end) // samples)
+    rows = []
+    drift = 0.0
+    for i in range(samples + 1):
+        rows.append((s.time_s, dam_break_front(s.fill_fraction(), units.dx_m)))
+        drift = max(drift, abs(s.total_mass() - m0) / m0)
+        if i < samples:
+            s.step(per)
+    _write_csv(out / "front.csv", ["t_s", "front_m"], rows)
+    arr = np.array(rows)
+    T = arr[:, 0] * math.sqrt(2 * g / a)
+    Z = arr[:, 1] / a
+    exp_T = np.array(MARTIN_MOYCE_T)
+    exp_Z = np.array(MARTIN_MOYCE_Z)
+    sim_at_exp = np.interp(exp_T, T, Z)
+    rel = (sim_at_exp - exp_Z) / exp_Z
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.8))
+    ax.plot(T, Z, "-", label=f"pourgen LBM (a = {cells_a} cells)")
+    ax.plot(exp_T, exp_Z, "o", mfc="none", label="Martin & Moyce (1952), a = 2.25 in")
+    ax.set_xlabel("T = t sqrt(2g/a)")
+    ax.set_ylabel("Z = front / a")
+    ax.set_title("dam break, column a x 2a", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "front.png", dpi=120)
+    plt.close(fig)
+    _write_csv(out / "front_vs_experiment.csv", ["T", "Z_experiment", "Z_simulated", "rel_error"],
+               zip(exp_T.tolist(), exp_Z.tolist(), sim_at_exp.tolist(), rel.tolist()))
+    figures = {"front_mean_abs_rel_error": float(np.abs(rel).mean()),
+               "front_max_abs_rel_error": float(np.abs(rel).max()),
+               "front_mean_rel_error": float(rel.mean()),
+               "max_abs_mass_drift": drift, "steps": s.steps}
+    meta = {"column_width_m": a, "column_height_m": 2 * a, "gravity_m_s2": g,
+            "domain_m": [length, width, height], "cells_per_column_width": cells_a,
+            "units": units.as_dict(),
+            "experiment": "Martin & Moyce (1952), Phil. Trans. R. Soc. A 244, 312-324, Table 2"}
+    return figures, meta
+
+
+# ---------------------------------------------------------------------- Poiseuille
+def _poiseuille(out: Path, size: str, arch: str):
+    from pourgen.units import Units
+
+    n = 16 if size == "small" else 32
+    gap, nu, g = 0.01, 1e-4, 9.81
+    u_max = g * gap**2 / (8 * nu)
+    dx = gap / n
+    units = Units.from_resolution((gap, 4 * dx, 4 * dx), n, max_speed_m_s=u_max,
+                                  viscosity_m2_s=nu, gravity_m_s2=g, free_fall_height_m=0.0)
+    s = _solver(units, arch, smagorinsky=0.0, free_surface=False,
+                periodic=(False, True, True))
+    # the slowest mode decays as exp(-nu (pi/H)^2 t): run ~12 decay times
+    decay_steps = (n**2) / (math.pi**2 * units.nu_lattice)
+    s.step(int(12 * decay_steps))
+    uz = -s.velocity_m_s()[:, :, :, 2].mean(axis=(1, 2))
+    x = (np.arange(n) + 0.5) * units.dx_m
+    exact = g * x * (gap - x) / (2 * nu)
+    err = float(np.sqrt(np.mean((uz - exact) ** 2)) / np.sqrt(np.mean(exact**2)))
+    _write_csv(out / "poiseuille.csv", ["x_m", "u_m_s", "u_analytic_m_s"],
+               zip(x.tolist(), uz.tolist(), exact.tolist()))
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    xx = np.linspace(0, gap, 200)
+    ax.plot(xx * 1e3, g * xx * (gap - xx) / (2 * nu), "k-", lw=0.8, label="analytic")
+    ax.plot(x * 1e3, uz, "o", mfc="none", label=f"LBM, {n} cells")
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("u [m/s]")
+    ax.set_title(f"Poiseuille channel, relative L2 error {err:.2%}", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "poiseuille.png", dpi=120)
+    plt.close(fig)
+    figures = {"profile_rel_l2_error": err, "u_max_m_s": float(uz.max()),
+               "u_max_analytic_m_s": u_max, "steps": s.steps}
+    return figures, {"units": units.as_dict(), "gap_m": gap}
