@@ -279,7 +279,8 @@ class Renderer:
         _set(prog, "u_specular", specular)
         gpu.draw("opaque")
 
-    def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading) -> None:
+    def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
+                       closed: bool) -> None:
         ctx = self.ctx
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
@@ -290,6 +291,9 @@ class Renderer:
         _set(prog, "u_model", np.eye(4))
         self.back_fbo.use()
         self.back_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        if closed:  # its back faces alone cover its silhouette
+            ctx.enable(self.mgl.CULL_FACE)
+            ctx.cull_face = "front"
         self.liquid.draw("back")
 
         prog = self.progs["front"]
@@ -311,9 +315,10 @@ class Renderer:
                                          ("u_back", self.back), ("u_env", self.textures["environment"])]):
             tex.use(location=i)
             _set(prog, name, i)
-        # Both sides: the nearest surface of a closed mesh faces the camera anyway, and an
-        # open sheet (a clipped surface) is drawn whichever way it winds.
+        # The nearest surface of a closed mesh faces the camera; an open sheet (a clipped
+        # surface) is drawn on both sides, whichever way it winds.
         self.front_fbo.use()
+        ctx.cull_face = "back"
         self.liquid.draw("front")
 
     def _amodal_pass(self, view: np.ndarray, proj: np.ndarray, poses: dict[str, np.ndarray]) -> None:
@@ -339,7 +344,7 @@ class Renderer:
             self.liquid.upload(liquid)
         self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m)
         if has_liquid:
-            self._liquid_passes(camera, view, proj, shading)
+            self._liquid_passes(camera, view, proj, shading, liquid.closed)
         self._amodal_pass(view, proj, poses)
 
         h, w, fbo = self.height, self.width, self.opaque_fbo

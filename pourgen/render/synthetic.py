@@ -58,7 +58,7 @@ def _marched(sdf, lo: np.ndarray, hi: np.ndarray, dx_m: float):
     if field.min() >= 0.0:
         return None
     field = np.pad(field, 1, constant_values=1.0)  # closed at the box faces
-    verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(dx_m,) * 3)
+    verts, faces, _, _ = marching_cubes(field, level=0.0, spacing=(dx_m,) * 3, allow_degenerate=False)
     mesh = trimesh.Trimesh(verts + lo - dx_m, faces, process=True)
     if signed_volume_m3(mesh.vertices, mesh.faces) < 0:
         mesh.invert()
@@ -138,7 +138,7 @@ def write_synthetic_simulation(sim_dir: Path, frames: int = 30, fps: float = 30.
         poses["target"].append(target_pose.tolist())
         mesh = _liquid(tilt, progress, pose, dx_m)
         if len(mesh.faces):
-            mesh.export(sim_dir / "liquid" / f"{k:05d}.ply")
+            mesh.export(sim_dir / "liquid" / f"{k:05d}.ply", vertex_normal=True)  # as the solver writes
         else:
             trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int)).export(sim_dir / "liquid" / f"{k:05d}.ply")
         volumes.append((k, k / fps, fill_m3 * (1 - progress), fill_m3 * progress, 0.0, 0.0))

@@ -3,6 +3,7 @@ the liquid seen only by refraction, reflection and separable highlights."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -128,3 +129,16 @@ def test_open_and_empty_liquid_meshes_render(scene):
     assert (out.labels[..., 3] == VISIBLE_LIQUID).sum() > 20
     empty = renderer.render(camera, poses, EMPTY_MESH, LiquidShading(1.33, 0.2), 1.2)
     assert (empty.labels[..., 2] == 0).all()
+
+
+def test_face_culling_of_closed_liquid_changes_nothing(scene):
+    """A closed liquid is drawn with face culling; the same mesh marked open is drawn on
+    both sides: the images must agree exactly."""
+    renderer, camera, poses = scene
+    closed = sphere(0.03, [0.0, -0.05, 0.09])
+    assert closed.closed
+    both_sides = dataclasses.replace(closed, closed=False)
+    a = renderer.render(camera, poses, closed, LiquidShading(1.33, 0.2), 1.2)
+    b = renderer.render(camera, poses, both_sides, LiquidShading(1.33, 0.2), 1.2)
+    for x, y in ((a.rgb, b.rgb), (a.labels, b.labels), (a.depth_mm, b.depth_mm)):
+        np.testing.assert_array_equal(x, y)
