@@ -10,10 +10,11 @@ last step, Taubin's lambda|mu smoothing, which removes what is left of the stepp
 without shrinking the volume. On a 20-degree staircase of 0/1 cells the surface's
 normals end up within 9 degrees of the plane's (median), from 25 unsmoothed.
 
-Next to walls the fill is 0 in the solid cells, which would leave a gap of half a cell
-between the liquid and the container; the fill is therefore carried one cell into the
-solid from its liquid neighbours, so the surface meets the wall inside its material
-(a renderer draws the wall over it).
+Next to walls the fill is 0 in the solid cells, which would leave the surface at the
+voxels' faces, up to half a cell off the real wall, with a gap a renderer would show.
+Solid cells therefore get ``WALL_SHARE`` of their liquid neighbours' fill, which moves
+the surface a third of a cell into the wall's material (the wall is drawn over it)
+without pushing it through a wall only a cell thick.
 """
 
 from __future__ import annotations
@@ -28,14 +29,15 @@ from skimage.measure import marching_cubes
 from pourgen.records import atomic_write_bytes
 
 LEVEL = 0.5
+WALL_SHARE = 0.4  # solid cells take this share of their liquid neighbours' fill
 _CROSS = ndimage.generate_binary_structure(3, 1)
 
 
 def extend_into_solid(fill: np.ndarray, solid: np.ndarray) -> np.ndarray:
-    """Copy into each solid cell the largest fill of its non-solid face neighbours."""
+    """Give each solid cell WALL_SHARE of the largest fill among its non-solid face neighbours."""
     fluid_only = np.where(solid, 0.0, fill)
     grown = ndimage.grey_dilation(fluid_only, footprint=_CROSS, mode="constant", cval=0.0)
-    return np.where(solid, grown, fill)
+    return np.where(solid, WALL_SHARE * grown, fill)
 
 
 def liquid_surface(

@@ -74,8 +74,10 @@ def test_surface_reaches_into_walls():
     wall_face = ORIGIN[0] + 10 * DX
     gap = liquid_surface(fill, ORIGIN, DX, sigma_cells=0, upsample=1, taubin_iterations=0)
     assert gap.vertices[:, 0].max() == pytest.approx(wall_face, abs=1e-6)  # half a cell short
-    into = liquid_surface(fill, ORIGIN, DX, solid=solid)
-    assert into.vertices[:, 0].max() > wall_face + 0.4 * DX
+    into = liquid_surface(fill, ORIGIN, DX, solid=solid, sigma_cells=0, upsample=1, taubin_iterations=0)
+    assert into.vertices[:, 0].max() == pytest.approx(wall_face + DX / 3, abs=1e-6)
+    smooth = liquid_surface(fill, ORIGIN, DX, solid=solid)
+    assert wall_face + 0.1 * DX < smooth.vertices[:, 0].max() < wall_face + 0.6 * DX  # not through
 
 
 def test_dry_field_gives_an_empty_mesh_and_ply(tmp_path):

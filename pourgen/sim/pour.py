@@ -1,0 +1,363 @@
+"""Simulate one pour variant to a SimulationRecord (layout: docs/dev/CONTRACTS.md).
+
+The scene (:mod:`pourgen.sim.scene`) goes into the free-surface solver: the target as a
+static obstacle, the pourer as a moving one following its trajectory, the liquid as the
+pourer's cavity filled to the variant's share. Each frame writes the liquid's surface
+(:mod:`pourgen.sim.surface`) and a row of volumes; the container meshes, their poses,
+``volumes.csv`` and finally ``meta.json`` are written at the end.
+
+Volumes per frame (m^3, liquid at reference density): ``pourer_m3`` in the pourer's
+cavity at its pose then, ``target_m3`` in the target's cavity, ``spilled_m3`` outside
+both within ``SPILL_LAYER_CELLS`` cells of the table, ``flight_m3`` the rest. The four
+add up to the solver's total liquid volume, so their sum against the initial volume
+is the solver's mass drift (float32 rounding; stated in ``meta.json``).
+
+Every ``checkpoint_every`` frames the solver's state, the frame index and the volume
+rows so far go to ``.checkpoint/state.npz`` (atomically); a rerun finds it and resumes
+from there. On the CPU the solver is bit-identical, so a resumed run writes the same
+bytes as an uninterrupted one in every file but ``meta.json``'s ``wall_time_s``.
+
+Pose updates: the pourer is re-voxelised ``updates`` times per frame, at the middle of
+each stretch of steps, so that no point of it moves more than ``POSE_UPDATE_CELLS``
+cells between updates; its walls carry the rigid velocity w x (x - pivot).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pourgen import __version__
+from pourgen.errors import UserError
+from pourgen.records import (
+    frame_name,
+    is_complete,
+    prepare_record_dir,
+    write_json,
+    write_meta,
+    write_volumes_csv,
+)
+from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
+from pourgen.sim.surface import liquid_surface, write_ply
+from pourgen.units import Units
+from pourgen.variants import get_variant
+from pourgen.variants import variant_id as make_variant_id
+
+FULL_DURATION_S = 15.0
+#: the cup's inside is 64 mm across: presets are named by how many cells span it
+CUP_INNER_DIAMETER_M = 0.064
+POSE_UPDATE_CELLS = 0.25
+CHECKPOINT_DIR = ".checkpoint"
+CHECKPOINT_NAME = "state.npz"
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Grid resolution and the settings that go with it.
+
+    cells_across_cup: cells spanning the cup's 64 mm inside (sets dx for every variant).
+    lattice_speed_limit: lattice speed given to the free-fall speed from the lip.
+    surface_upsample: marching-cubes samples per cell (2 on coarse grids, see surface.py).
+    """
+
+    name: str
+    cells_across_cup: float
+    lattice_speed_limit: float
+    surface_upsample: int
+
+    @property
+    def dx_m(self) -> float:
+        return CUP_INNER_DIAMETER_M / self.cells_across_cup
+
+
+PRESETS = {
+    # CI: the coarsest grid on which the 8 mm walls still hold water (a cell per wall)
+    "test": Preset("test", cells_across_cup=8, lattice_speed_limit=0.1, surface_upsample=2),
+    "quick": Preset("quick", cells_across_cup=12, lattice_speed_limit=0.1, surface_upsample=2),
+    # the authors' 180 cells over 5 units leave the cup's inside about 29 cells across
+    "paper": Preset("paper", cells_across_cup=29, lattice_speed_limit=0.1, surface_upsample=1),
+}
+
+
+def get_preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise UserError(f"unknown preset {name!r}: one of {', '.join(PRESETS)}") from None
+
+
+def frame_units(scene: PourScene, preset: Preset, fps: int) -> tuple[Units, int]:
+    """Units whose step divides a frame exactly, and the steps per frame.
+
+    The step is the largest that keeps the free-fall speed from the lip under the preset's
+    lattice speed limit and fits a whole number of times into 1 / fps.
+    """
+    fall = math.sqrt(2.0 * 9.81 * scene.free_fall_height_m)
+    frame_dt = 1.0 / fps
+    per_frame = math.ceil(frame_dt * fall / (preset.lattice_speed_limit * scene.dx_m) - 1e-9)
+    speed = preset.lattice_speed_limit * scene.dx_m * per_frame / frame_dt
+    units = Units.from_resolution(
+        domain_m=tuple(float(v) for v in scene.domain_hi_m - scene.domain_lo_m),
+        cells_longest=max(scene.shape), max_speed_m_s=speed,
+        lattice_speed_limit=preset.lattice_speed_limit, free_fall_height_m=0.0,
+    )
+    if units.shape != scene.shape or not math.isclose(units.dx_m, scene.dx_m, rel_tol=1e-9):
+        raise RuntimeError(f"units grid {units.shape} does not match the scene's {scene.shape}")
+    return units, per_frame
+
+
+def pose_updates_per_frame(scene: PourScene, dx_m: float, fps: int) -> int:
+    """How often per frame to move the pourer so it moves under POSE_UPDATE_CELLS a time."""
+    traj = scene.motion.trajectory
+    w_max = math.radians(max(traj.rate_deg_s, traj.return_rate_deg_s))
+    reach = float(np.linalg.norm(scene.pourer.mesh.vertices - scene.pourer.lip_m, axis=1).max())
+    return max(1, math.ceil(w_max * reach / fps / (POSE_UPDATE_CELLS * dx_m)))
+
+
+class _Run:
+    """A scene in the solver, with the masks that sort the liquid into the four volumes."""
+
+    def __init__(self, scene: PourScene, preset: Preset, fps: int, arch: str):
+        from pourgen.sim.solver import FreeSurfaceLBM
+        from pourgen.sim.voxelize import body_grid, occupancy_at_pose
+
+        self.scene, self.preset, self.fps = scene, preset, fps
+        self.units, self.steps_per_frame = frame_units(scene, preset, fps)
+        self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
+        dx, lo = scene.dx_m, scene.domain_lo_m
+        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=arch)
+        s.add_static_obstacle(scene.target.mesh, scene.target_pose)
+        s.add_moving_obstacle("pourer", scene.pourer.mesh, scene.pourer_pose(0.0))
+        # the same voxelisation as the solver's, to fill only free cavity cells
+        solid = np.zeros(scene.shape, dtype=bool)
+        for mesh, pose in ((scene.target.mesh, scene.target_pose),
+                           (scene.pourer.mesh, scene.pourer_pose(0.0))):
+            solid |= occupancy_at_pose(body_grid(mesh, dx / 3.0), pose, scene.shape, lo, dx)
+        liquid, self.fill_level_z_m = scene.initial_liquid(solid)
+        s.add_liquid_mask(liquid)
+        self.solver = s
+        self.centres = scene.cell_centres()
+        self.target_mask = scene.cavity_mask(scene.target, scene.target_pose, self.centres)
+        self.spill_mask = scene.spill_mask(self.centres) & ~self.target_mask
+
+    def advance_frame(self, frame: int) -> None:
+        """Step from frame - 1 to frame, moving the pourer ``updates`` times on the way."""
+        dt, n, s = self.units.dt_s, self.steps_per_frame, self.solver
+        motion = self.scene.motion
+        t0 = (frame - 1) / self.fps
+        cuts = [(u * n) // self.updates for u in range(self.updates + 1)]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            if b == a:
+                continue
+            t_mid = t0 + 0.5 * (a + b) * dt
+            s.set_obstacle_pose("pourer", motion.pose(t_mid), linear_velocity_m_s=np.zeros(3),
+                                angular_velocity_rad_s=motion.angular_velocity_rad_s(t_mid),
+                                pivot_m=np.array(motion.pivot_m))
+            s.step(b - a)
+
+    def volumes(self, frame: int) -> tuple[float, float, float, float]:
+        """(pourer, target, flight, spilled) m^3 now, the pourer at its frame pose."""
+        s = self.solver
+        pose = self.scene.pourer_pose(frame / self.fps)
+        pourer_mask = self.scene.cavity_mask(self.scene.pourer, pose, self.centres)
+        target_mask = self.target_mask & ~pourer_mask
+        spill_mask = self.spill_mask & ~pourer_mask
+        total = s.liquid_volume_m3()
+        pourer = s.liquid_volume_in_mask(pourer_mask)
+        target = s.liquid_volume_in_mask(target_mask)
+        spilled = s.liquid_volume_in_mask(spill_mask)
+        return pourer, target, total - pourer - target - spilled, spilled
+
+    def surface(self):
+        from pourgen.sim.lattice import CELL_SOLID
+
+        s = self.solver
+        return liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
+                              solid=s.cell_types() == CELL_SOLID,
+                              upsample=self.preset.surface_upsample)
+
+
+def _fingerprint(sim_id: str, variant: dict, preset: Preset, frames: int, fps: int, arch: str) -> str:
+    return json.dumps({"sim_id": sim_id, "variant": variant, "preset": asdict(preset), "frames": frames,
+                       "fps": fps, "arch": arch, "version": __version__}, sort_keys=True)
+
+
+def _save_checkpoint(path: Path, run: _Run, frame: int, rows: list, v0: float, wall_s: float,
+                     fingerprint: str) -> None:
+    """Solver state + progress to ``path`` (npz), atomically: temp file, fsync, rename."""
+    arrays = {f"solver:{k}": np.asarray(v) for k, v in run.solver.state_dict().items()}
+    arrays.update(frame=np.array(frame), rows=np.array(rows, dtype=np.float64).reshape(-1, 6),
+                  v0_m3=np.array(v0), wall_time_s=np.array(wall_s), fingerprint=np.array(fingerprint))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".state.", suffix=".npz.tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            buf = io.BytesIO()
+            np.savez(buf, **arrays)
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
+    """The checkpoint's contents, or None when absent, unreadable or from other settings."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError):
+        return None
+    if str(data.get("fingerprint")) != fingerprint:
+        return None
+    return data
+
+
+def simulate_variant(
+    variant_id: str,
+    out_dir: Path,
+    preset: str = "quick",
+    duration_s: float | None = None,
+    arch: str = "auto",
+    checkpoint_every: int = 30,
+    progress: bool = True,
+    fps: int = 30,
+    pourer: str | None = None,
+    target: str | None = None,
+) -> Path:
+    """Simulate a variant into ``out_dir/<sim_id>/`` and return that folder.
+
+    variant_id: e.g. "cup-bowl-f60-slow" (see ``pourgen variants``).
+    preset: "test" | "quick" | "paper" (:data:`PRESETS`). duration_s: simulated seconds
+    (default 15, the authors' length); frames = round(duration_s * fps), frame k at k / fps.
+    arch: taichi backend ("auto", "cpu", "cuda", "vulkan"). checkpoint_every: frames
+    between checkpoints (0: none). pourer, target: a mesh file (or built-in name) to use
+    instead of the variant's; the sim_id then names the file stems.
+    A complete record is returned as it is; an incomplete one resumes from its checkpoint
+    if that matches these settings, and is started afresh otherwise.
+    """
+    from pourgen.geometry import load_container
+    from pourgen.sim.solver import SimulationBlowUp
+
+    variant = get_variant(variant_id)
+    spec = get_preset(preset)
+    duration_s = FULL_DURATION_S if duration_s is None else float(duration_s)
+    if not duration_s > 0:
+        raise UserError(f"duration must be > 0 s, got {duration_s}")
+    if not (isinstance(fps, int) and fps >= 1):
+        raise UserError(f"fps must be a positive integer, got {fps}")
+    if checkpoint_every < 0:
+        raise UserError(f"checkpoint_every must be >= 0 frames, got {checkpoint_every}")
+    frames = max(1, round(duration_s * fps))
+    pourer_c = load_container(pourer or variant.pourer, "pourer")
+    target_c = load_container(target or variant.target, "target")
+    sim_id = make_variant_id(pourer_c.kind, target_c.kind, variant.fill, variant.trajectory)
+    record_dir = Path(out_dir) / sim_id
+    if is_complete(record_dir):
+        return record_dir
+
+    scene = build_scene(variant, get_preset(preset).dx_m, pourer=pourer_c, target=target_c)
+    run = _Run(scene, spec, fps, arch)
+    variant_meta = dict(variant.as_dict(), pourer=pourer_c.kind, target=target_c.kind,
+                        pourer_source=str(pourer or variant.pourer), target_source=str(target or variant.target))
+    fingerprint = _fingerprint(sim_id, variant_meta, spec, frames, fps, run.solver.arch)
+    ckpt_path = record_dir / CHECKPOINT_DIR / CHECKPOINT_NAME
+    saved = _load_checkpoint(ckpt_path, fingerprint)
+    started = time.perf_counter()
+    if saved is not None:
+        run.solver.load_state_dict({k[len("solver:"):]: v for k, v in saved.items() if k.startswith("solver:")})
+        first = int(saved["frame"]) + 1
+        rows = [tuple(r) for r in saved["rows"].tolist()]
+        v0, wall_before = float(saved["v0_m3"]), float(saved["wall_time_s"])
+    else:
+        prepare_record_dir(record_dir)
+        first, rows, wall_before = 0, [], 0.0
+        v0 = run.solver.liquid_volume_m3()
+    (record_dir / "liquid").mkdir(parents=True, exist_ok=True)
+
+    bar = _progress_bar(frames, first, sim_id, disable=not progress)
+    try:
+        for frame in range(first, frames):
+            if frame > 0:
+                try:
+                    run.advance_frame(frame)
+                except SimulationBlowUp as exc:
+                    raise SimulationBlowUp(f"{sim_id}, frame {frame}: {exc}") from exc
+            write_ply(run.surface(), record_dir / "liquid" / frame_name(frame, "ply"))
+            rows.append((frame, frame / fps, *run.volumes(frame)))
+            if checkpoint_every and frame % checkpoint_every == 0 and 0 < frame < frames - 1:
+                _save_checkpoint(ckpt_path, run, frame, rows, v0,
+                                 wall_before + time.perf_counter() - started, fingerprint)
+            bar.update(1)
+            bar.set_postfix_str(f"{(frame + 1) / fps:.2f}/{frames / fps:.2f} s simulated")
+    finally:
+        bar.close()
+
+    _write_containers(record_dir, scene, frames, fps)
+    write_volumes_csv(record_dir / "volumes.csv", rows)
+    totals = np.array([sum(r[2:]) for r in rows])
+    meta = {
+        "sim_id": sim_id,
+        "variant": variant_meta,
+        "preset": spec.name,
+        "preset_settings": asdict(spec),
+        "fps": fps,
+        "frames": frames,
+        "duration_s": frames / fps,
+        "resolution": list(scene.shape),
+        "units": run.units.as_dict(),
+        "dt_s": run.units.dt_s,
+        "steps_per_frame": run.steps_per_frame,
+        "pose_updates_per_frame": run.updates,
+        "domain_lo_m": scene.domain_lo_m.tolist(),
+        "domain_hi_m": scene.domain_hi_m.tolist(),
+        "pivot_m": list(scene.motion.pivot_m),
+        "pourer_inner_radius_m": pourer_c.inner_radius_m,
+        "pourer_inner_height_m": pourer_c.inner_height_m,
+        "pourer_inner_volume_m3": pourer_c.inner_volume_m3,
+        "pourer_fill_height_m": run.fill_level_z_m - pourer_c.cavity.floor_z_m,
+        "target_inner_volume_m3": target_c.inner_volume_m3,
+        "initial_volume_m3": v0,
+        "nominal_fill_volume_m3": variant.fill * pourer_c.inner_volume_m3,
+        "mass_drift": float(totals[-1] / v0 - 1.0),
+        "max_abs_mass_drift": float(np.abs(totals / v0 - 1.0).max()),
+        "spill_layer_m": SPILL_LAYER_CELLS * scene.dx_m,
+        "containers": ["pourer", "target"],
+        "arch": run.solver.arch,
+        "seed": 0,
+        "wall_time_s": wall_before + time.perf_counter() - started,
+    }
+    write_meta(record_dir, meta)
+    shutil.rmtree(record_dir / CHECKPOINT_DIR, ignore_errors=True)
+    return record_dir
+
+
+def _write_containers(record_dir: Path, scene: PourScene, frames: int, fps: int) -> None:
+    """containers/<name>.ply in body frames and poses.json (body -> world, per frame)."""
+    write_ply(scene.pourer.mesh, record_dir / "containers" / "pourer.ply")
+    write_ply(scene.target.mesh, record_dir / "containers" / "target.ply")
+    poses = {
+        "pourer": [scene.pourer_pose(k / fps).tolist() for k in range(frames)],
+        "target": [scene.target_pose.tolist() for _ in range(frames)],
+    }
+    write_json(record_dir / "poses.json", poses)
+
+
+def _progress_bar(frames: int, first: int, sim_id: str, disable: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=frames, initial=first, desc=sim_id, unit="frame", disable=disable,
+                dynamic_ncols=True)
