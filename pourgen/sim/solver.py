@@ -32,8 +32,6 @@ the equilibrium of their neighbours, and walls carry their local rigid-body velo
 the bounce-back.
 """
 
-
-
 import math
 import os
 from dataclasses import dataclass
