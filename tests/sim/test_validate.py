@@ -1,0 +1,73 @@
+"""Validation cases at --size small: files on disk and physics against references."""
+
+import csv
+import json
+
+import pytest
+
+from pourgen.errors import UserError
+
+validate = pytest.importorskip("pourgen.sim.validate")
+pytest.importorskip("pourgen.sim.solver")
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_dam_break_front_follows_martin_moyce(tmp_path):
+    """At a = 12 cells the front stays within 10 % of Martin & Moyce on average and 15 %
+    at every tabulated point (measured: 4.5 % mean, 8.4 % max); the experiment's own
+    scatter between repeats is several per cent, and its gate release delays the early
+    points."""
+    fig = validate.run_case("dam-break", tmp_path, size="small", arch="cpu")
+    rows = _rows(tmp_path / "front.csv")
+    assert list(rows[0]) == ["t_s", "front_m"]
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    a = meta["column_width_m"]
+    assert meta["column_height_m"] == pytest.approx(2 * a)
+    assert meta["gravity_m_s2"] == pytest.approx(9.81)
+    assert float(rows[0]["front_m"]) == pytest.approx(a, rel=0.02)
+    fronts = [float(r["front_m"]) for r in rows]
+    assert fronts[-1] > 3.5 * a
+    assert fig["front_mean_abs_rel_error"] < 0.10
+    assert fig["front_max_abs_rel_error"] < 0.15
+    assert fig["max_abs_mass_drift"] < 1e-5
+    assert (tmp_path / "front.png").stat().st_size > 10_000
+
+
+def test_poiseuille_profile_matches_analytic(tmp_path):
+    """Halfway bounce-back walls with TRT: the parabola to within 1 % (measured 0.17 %)."""
+    fig = validate.run_case("poiseuille", tmp_path, size="small", arch="cpu")
+    assert fig["profile_rel_l2_error"] < 0.01
+    assert fig["u_max_m_s"] == pytest.approx(fig["u_max_analytic_m_s"], rel=0.01)
+    assert len(_rows(tmp_path / "poiseuille.csv")) == 16
+    assert (tmp_path / "poiseuille.png").exists()
+
+
+@pytest.mark.slow
+def test_sloshing_period_and_mass(tmp_path):
+    """Linear theory's period within 10 % (measured +5.5 % at 32 cells: finite amplitude
+    and the coarse grid both lengthen it), mass exact to float32 rounding."""
+    fig = validate.run_case("sloshing", tmp_path, size="small", arch="cpu")
+    assert abs(fig["period_rel_error"]) < 0.10
+    assert fig["max_abs_mass_drift"] < 1e-5
+    assert len(_rows(tmp_path / "sloshing.csv")) == 121
+
+
+@pytest.mark.slow
+def test_still_water_case_writes_its_figures(tmp_path):
+    fig = validate.run_case("still-water", tmp_path, size="small", arch="cpu")
+    assert fig["max_speed_m_s"] < 0.01
+    assert fig["max_abs_mass_drift"] < 1e-6
+    assert (tmp_path / "still_water.png").exists()
+    assert list(_rows(tmp_path / "still_water.csv")[0]) == [
+        "t_s", "max_speed_m_s", "surface_drift_m", "mass_drift"]
+
+
+def test_unknown_case_lists_the_cases(tmp_path):
+    with pytest.raises(UserError, match="still-water, sloshing, dam-break, poiseuille"):
+        validate.run_case("tsunami", tmp_path)
+    with pytest.raises(UserError, match="small, full"):
+        validate.run_case("dam-break", tmp_path, size="huge")
