@@ -14,7 +14,6 @@ from __future__ import annotations
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -25,7 +24,7 @@ from pourgen.render import assets  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
 from pourgen.render.renderer import LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
-from pourgen.render.sequence import TEXTURE_TILES, _write_png  # noqa: E402
+from pourgen.render.sequence import TEXTURE_TILES, FrameWriter  # noqa: E402
 from pourgen.render.synthetic import write_synthetic_simulation  # noqa: E402
 from pourgen.variants import VIEWPOINTS  # noqa: E402
 
@@ -61,27 +60,24 @@ def main() -> None:
             renderer.set_backdrop_image(backdrops[k])
             return renderer.render_plain(camera, poses[k], liquids[k], backdrop_m)
 
-        def timed(step) -> float:
+        def timed(step, finish=None) -> float:
             for k in range(FRAMES):  # warm up: shader compilation, buffer growth
                 step(k)
             start = time.perf_counter()
             for i in range(n):
                 step(i % FRAMES)
+            if finish is not None:
+                finish()
             return (time.perf_counter() - start) / n
 
         full_s = timed(full)
         plain_s = timed(plain)
-        out = Path(tmp) / "out"
-        out.mkdir()
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            def full_png(k: int):
-                images = full(k)
-                jobs = [pool.submit(_write_png, out / f"{kind}{k:05d}.png", img)
-                        for kind, img in (("rgb", images.rgb), ("labels", images.labels), ("depth", images.depth_mm))]
-                for job in jobs:
-                    job.result()
+        writer = FrameWriter(Path(tmp) / "out")
 
-            png_s = timed(full_png)
+        def full_png(k: int):
+            writer.write(k, full(k))
+
+        png_s = timed(full_png, finish=writer.close)
         triangles = int(np.mean([len(m.faces) for m in liquids]))
         gl = renderer.ctx.info.get("GL_RENDERER", "?")
         renderer.release()
@@ -96,7 +92,8 @@ def main() -> None:
         "render_full_vs_plain_ratio": (full_s / plain_s, "ratio (frame time)",
                                        f"plain one-pass colour render of the same scene, same run "
                                        f"({1 / plain_s:.0f} fps)"),
-        "render_full_with_png_fps": (1 / png_s, "fps", "the full set plus writing its 3 PNGs (2 writer threads)"),
+        "render_full_with_png_fps": (1 / png_s, "fps", "the full set plus writing its 3 PNGs per frame "
+                                     "(2 writer threads, as render_simulation)"),
     })
 
 

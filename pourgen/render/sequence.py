@@ -23,7 +23,7 @@ from pourgen.errors import UserError
 from pourgen.records import LABEL_VALUES, is_complete, prepare_record_dir, write_meta
 from pourgen.render import assets
 from pourgen.render.camera import Camera, orbit_pose
-from pourgen.render.renderer import LiquidShading, Renderer
+from pourgen.render.renderer import FrameImages, LiquidShading, Renderer
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene
 from pourgen.render.variables import RenderVariables, apply_overrides, sample_render_variables
 from pourgen.rng import generator
@@ -39,13 +39,44 @@ def render_id(sim_id: str, seed: int, index: int, settings: dict[str, Any]) -> s
     return f"{sim_id}-s{seed}-{index:03d}-{hashlib.sha1(blob.encode()).hexdigest()[:6]}"
 
 
-def _write_png(path: Path, image: np.ndarray) -> None:
+def write_png(path: Path, image: np.ndarray) -> None:
+    """Write an (H, W) uint16/uint8, (H, W, 3) RGB or (H, W, 4) RGBA image as PNG."""
     import cv2
 
     if image.ndim == 3:  # OpenCV wants BGR(A)
         image = image[..., [2, 1, 0, 3]] if image.shape[2] == 4 else image[..., ::-1]
     if not cv2.imwrite(str(path), np.ascontiguousarray(image)):
         raise UserError(f"cannot write {path} (disk full or not writable?)")
+
+
+class FrameWriter:
+    """Writes each frame's rgb, labels and depth PNGs on worker threads (OpenCV encodes
+    without the GIL), so encoding overlaps the rendering of the next frames."""
+
+    MAX_PENDING = 12
+
+    def __init__(self, out_dir: Path, workers: int = 2):
+        self.out_dir = Path(out_dir)
+        for kind in ("rgb", "labels", "depth"):
+            (self.out_dir / kind).mkdir(parents=True, exist_ok=True)
+        self.pool = ThreadPoolExecutor(max_workers=workers)
+        self.pending: list = []
+
+    def write(self, frame: int, images: FrameImages) -> None:
+        name = f"{frame:05d}.png"
+        for kind, image in (("rgb", images.rgb), ("labels", images.labels), ("depth", images.depth_mm)):
+            self.pending.append(self.pool.submit(write_png, self.out_dir / kind / name, image))
+        while len(self.pending) > self.MAX_PENDING:
+            self.pending.pop(0).result()
+
+    def close(self) -> None:
+        """Wait for every write; raises the first error."""
+        try:
+            for job in self.pending:
+                job.result()
+        finally:
+            self.pending = []
+            self.pool.shutdown(wait=True)
 
 
 def preview_frame(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -97,28 +128,19 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     video = assets.background_video(variables.background_video)
     shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights)
 
-    for kind in ("rgb", "labels", "depth"):
-        (out_dir / kind).mkdir()
     sim_frames = list(range(0, scene.frames, frame_stride))
     preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
-    pending = []
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        try:
-            for k, sim_frame in enumerate(tqdm(sim_frames, desc=desc, unit="frame", disable=not progress,
-                                               leave=False)):
-                renderer.set_backdrop_image(video.frame(sim_frame))
-                liquid = None if variables.negative else scene.liquid(sim_frame)
-                out = renderer.render(camera, scene.frame_poses(sim_frame), liquid, shading, backdrop_m)
-                name = f"{k:05d}.png"
-                pending += [pool.submit(_write_png, out_dir / "rgb" / name, out.rgb),
-                            pool.submit(_write_png, out_dir / "labels" / name, out.labels),
-                            pool.submit(_write_png, out_dir / "depth" / name, out.depth_mm)]
-                preview.add(preview_frame(out.rgb, out.labels))
-                pending = [f for f in pending if not f.done() or f.result()]
-        finally:
-            preview.close()
-        for f in pending:
-            f.result()
+    writer = FrameWriter(out_dir)
+    try:
+        for k, sim_frame in enumerate(tqdm(sim_frames, desc=desc, unit="frame", disable=not progress, leave=False)):
+            renderer.set_backdrop_image(video.frame(sim_frame))
+            liquid = None if variables.negative else scene.liquid(sim_frame)
+            images = renderer.render(camera, scene.frame_poses(sim_frame), liquid, shading, backdrop_m)
+            writer.write(k, images)
+            preview.add(preview_frame(images.rgb, images.labels))
+    finally:
+        preview.close()
+        writer.close()
     return {
         "frames": len(sim_frames),
         "sim_frames": sim_frames,
