@@ -236,15 +236,24 @@ def validate(case, out_dir, size, arch) -> None:
 @click.argument("record", metavar="RECORD")
 @click.option("-o", "--out", "out_file", required=True, help="Output video (.mp4) or contact sheet (.png).")
 def preview(record, out_file) -> None:
-    """A quick look at a record: shaded meshes of a simulation, or rgb beside labels of a render."""
+    """A quick look at a record: a shaded video of a simulation's meshes; for a render, its
+    rgb-beside-labels video (.mp4) or a contact sheet (.png)."""
     from pourgen.records import read_meta
 
-    meta = read_meta(_dir(record))
-    if "render_id" in meta:
-        fn = stage("pourgen.render.sequence", "preview_render")
+    record_dir, out = _dir(record), Path(out_file)
+    meta = read_meta(record_dir)
+    if out.suffix not in (".mp4", ".png"):
+        raise UserError(f"preview output {out}: expected a .mp4 video or a .png contact sheet")
+    if "render_id" in meta and out.suffix == ".png":
+        written = stage("pourgen.render.contact_sheet", "contact_sheet")([record_dir], out)
+    elif "render_id" in meta:
+        import shutil
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        written = shutil.copyfile(record_dir / "preview.mp4", out)
     else:
-        fn = stage("pourgen.preview", "preview_simulation")
-    click.echo(f"wrote {fn(_dir(record), Path(out_file))}")
+        written = stage("pourgen.preview", "preview_simulation")(record_dir, out)
+    click.echo(f"wrote {written}")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -42,6 +42,10 @@ LABEL_VALUES = {
     },
 }
 
+# Wall-clock timings in meta.json: the only bytes that differ between two runs of the same
+# config and seed (a record is otherwise byte-identical however often it is remade).
+TIMING_KEYS = ("wall_time_s",)
+
 VOLUME_COLUMNS = ("frame", "t_s", "pourer_m3", "target_m3", "flight_m3", "spilled_m3")
 
 
@@ -95,6 +99,11 @@ def read_json(path: Path) -> Any:
         raise RecordError(f"missing file {path}") from exc
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise RecordError(f"corrupt JSON in {path}: {exc}") from exc
+
+
+def comparable_meta(meta: dict[str, Any]) -> dict[str, Any]:
+    """``meta`` without its wall-clock timings: equal for two runs of the same job."""
+    return {k: v for k, v in meta.items() if k not in TIMING_KEYS}
 
 
 def write_meta(record_dir: Path, meta: dict[str, Any]) -> Path:

@@ -29,11 +29,30 @@ def run_job(dataset_dir: str | Path, job: dict[str, Any]) -> dict[str, Any]:
 
         path = simulate_variant(params["variant_id"], dataset_dir / "sims", preset=params["preset"],
                                 duration_s=params["duration_s"], arch=params["arch"],
-                                checkpoint_every=params["checkpoint_every"], progress=False)
+                                checkpoint_every=params["checkpoint_every"], fps=params["fps"], progress=False)
     elif job["kind"] == "render":
-        from pourgen.render.sequence import render_sequence
-
-        path = render_sequence(dataset_dir / "sims" / params["sim_id"], dataset_dir / job["record"], params)
+        path = _render(dataset_dir, job["record"], params)
     else:
         raise ValueError(f"unknown job kind {job['kind']!r}")
     return read_meta(path)
+
+
+def _render(dataset_dir: Path, record: str, params: dict[str, Any]) -> Path:
+    """One sequence: variables drawn from the job's seed, the plan's negative flag fixed."""
+    from pourgen.render.renderer import Renderer
+    from pourgen.render.scene import SimulationScene
+    from pourgen.render.sequence import render_record
+    from pourgen.render.variables import apply_overrides, sample_render_variables
+    from pourgen.rng import generator
+
+    scene = SimulationScene(dataset_dir / "sims" / params["sim_id"])
+    rng = generator(params["seed"], "render", params["sim_id"], params["index"])
+    variables = apply_overrides(sample_render_variables(rng, 0.0, params["viewpoints"]),
+                                {"negative": params["negative"]})
+    renderer = Renderer(params["width"], params["height"])
+    try:
+        return render_record(renderer, scene, dataset_dir / record, variables, seed=params["seed"],
+                             index=params["index"], frame_stride=params["frame_stride"],
+                             extra_meta={"viewpoints": params["viewpoints"]})
+    finally:
+        renderer.release()

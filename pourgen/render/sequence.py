@@ -153,6 +153,28 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     }
 
 
+def render_record(renderer: Renderer, scene: SimulationScene, record: Path, variables: RenderVariables, *,
+                  seed: int, index: int, frame_stride: int = 1, progress: bool = False,
+                  extra_meta: dict[str, Any] | None = None) -> Path:
+    """Render one sequence into the RenderRecord folder ``record`` (its name is the render
+    id), replacing an incomplete one; meta.json is written last. Returns ``record``."""
+    import os
+
+    started = time.perf_counter()
+    prepare_record_dir(record)
+    written = render_sequence(renderer, scene, variables, record, frame_stride, progress, desc=record.name)
+    write_meta(record, {
+        "render_id": record.name, "sim_id": scene.sim_id,
+        "sim_path": os.path.relpath(scene.record.path.resolve(), record.resolve()),
+        "seed": seed, "index": index, "negative": variables.negative,
+        "variables": variables.as_meta(), "width": renderer.width, "height": renderer.height, **written,
+        "label_values": LABEL_VALUES, "depth": DEPTH_DOC,
+        "renderer": renderer.ctx.info.get("GL_RENDERER", "unknown"),
+        "wall_time_s": time.perf_counter() - started, **(extra_meta or {}),
+    })
+    return record
+
+
 def render_simulation(sim_dir: Path, out_dir: Path, n: int, seed: int, overrides: dict | None = None,
                       width: int = 400, height: int = 300, negative_share: float = 0.0, progress: bool = True,
                       viewpoints: str = "all", frame_stride: int = 1) -> list[Path]:
@@ -190,18 +212,9 @@ def render_simulation(sim_dir: Path, out_dir: Path, n: int, seed: int, overrides
                 continue
             if renderer is None:
                 renderer = Renderer(width, height)
-            started = time.perf_counter()
-            prepare_record_dir(record)
-            written = render_sequence(renderer, scene, variables, record, frame_stride, progress, desc=rid)
-            write_meta(record, {
-                "render_id": rid, "sim_id": scene.sim_id, "sim_path": str(scene.record.path.resolve()),
-                "seed": seed, "index": index, "negative": variables.negative,
-                "variables": variables.as_meta(), "overrides": overrides, "negative_share": negative_share,
-                "viewpoints": viewpoints, "width": width, "height": height, **written,
-                "label_values": LABEL_VALUES, "depth": DEPTH_DOC,
-                "renderer": renderer.ctx.info.get("GL_RENDERER", "unknown"),
-                "wall_time_s": time.perf_counter() - started,
-            })
+            render_record(renderer, scene, record, variables, seed=seed, index=index, frame_stride=frame_stride,
+                          progress=progress, extra_meta={"overrides": overrides, "negative_share": negative_share,
+                                                         "viewpoints": viewpoints})
     finally:
         if renderer is not None:
             renderer.release()
