@@ -260,7 +260,7 @@ class Renderer:
                               1, float(cls))
         tile = 1.0 / TABLE_TILE_M
         self._draw_opaque(self.table, "table", np.eye(4), 1, (tile, tile), (0.0, 0.0), 1, float(VISIBLE_NONE),
-                          shininess=20.0, specular=0.05)
+                          specular=0.0)  # matt: no highlight to compute over most of the image
         model, scale, offset = self._backdrop_model(camera, backdrop_distance_m)
         self._draw_opaque(self.backdrop, "backdrop", model, 2, scale, offset, 0, float(VISIBLE_NONE), surface=0)
 

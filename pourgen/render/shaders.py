@@ -80,7 +80,7 @@ void main() {
         for (int i = 0; i < 2; ++i) {
             float lambert = max(dot(n, u_light_dir[i]), 0.0);
             vec3 h = normalize(u_light_dir[i] + to_eye);
-            float spec = lambert > 0.0 ? pow(max(dot(n, h), 0.0), u_shininess) : 0.0;
+            float spec = lambert > 0.0 && u_specular > 0.0 ? pow(max(dot(n, h), 0.0), u_shininess) : 0.0;
             rgb += u_light_rgb[i] * (albedo * lambert + u_specular * spec);
         }
     }

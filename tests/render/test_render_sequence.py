@@ -122,3 +122,18 @@ def test_cli_without_egl_prints_one_line(sim_dir, tmp_path):
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and EGL_PACKAGES in lines[0], proc.stderr
     assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_negative_sequence_equals_matched_index_sequence_without_highlights(sim_dir, tmp_path):
+    """End to end: with the same seed, a negative and a liquid of IOR 1.0, no reflection and
+    no highlights give byte-identical rgb PNGs (the liquid is seen only through optics)."""
+    fixed = {"viewpoint": 20, "background_video": 1}
+    (neg,) = _render(sim_dir, tmp_path, n=1, seed=4, overrides={**fixed, "negative": True})
+    (pos,) = _render(sim_dir, tmp_path, n=1, seed=4, overrides={**fixed, "negative": False, "ior": 1.0,
+                                                                "reflectivity": "none", "highlights": False})
+    liquid_seen = False
+    for f in sorted((neg / "rgb").iterdir()):
+        assert f.read_bytes() == (pos / "rgb" / f.name).read_bytes(), f.name
+        labels = cv2.imread(str(pos / "labels" / f.name), cv2.IMREAD_UNCHANGED)
+        liquid_seen |= bool((labels[..., 3] == VISIBLE_LIQUID).any())
+    assert liquid_seen
