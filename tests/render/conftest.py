@@ -1,12 +1,8 @@
-"""Fixtures of the render tests: one GL context per session, synthetic meshes."""
+"""Fixtures of the render tests: one GL context for the session."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-import trimesh
-
-from pourgen.render.meshes import MeshData, mesh_from_arrays
 
 
 @pytest.fixture(scope="session")
@@ -16,33 +12,3 @@ def renderer():
     r = Renderer(160, 120)
     yield r
     r.release()
-
-
-def sphere(radius_m: float, centre, subdivisions: int = 4) -> MeshData:
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius_m)
-    return mesh_from_arrays(m.vertices + np.asarray(centre, float), m.faces, closed=True)
-
-
-def cup(inner_radius_m: float = 0.035, wall_m: float = 0.004, height_m: float = 0.1) -> MeshData:
-    """An open cup in its body frame: a wall (annulus) on a bottom disc, base at z = 0."""
-    wall = trimesh.creation.annulus(inner_radius_m, inner_radius_m + wall_m, height_m, sections=48)
-    wall.apply_translation([0, 0, height_m / 2])
-    bottom = trimesh.creation.cylinder(inner_radius_m + wall_m, wall_m, sections=48)
-    bottom.apply_translation([0, 0, wall_m / 2])
-    both = trimesh.util.concatenate([wall, bottom])
-    return mesh_from_arrays(both.vertices, both.faces, closed=False)
-
-
-def checker(n: int = 64, seed: int = 0) -> np.ndarray:
-    """A colourful (n, n, 3) uint8 test texture."""
-    rng = np.random.default_rng(seed)
-    yy, xx = np.mgrid[0:n, 0:n]
-    a, b = rng.integers(0, 256, (2, 3))
-    mask = ((xx // 8 + yy // 8) % 2)[..., None]
-    return np.where(mask, a, b).astype(np.uint8)
-
-
-def translation(x: float, y: float, z: float) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, 3] = (x, y, z)
-    return m

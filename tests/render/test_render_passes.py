@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import checker, cup, sphere, translation
+from render_fixtures import checker, cup, sphere, translation
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
 from pourgen.render.camera import Camera, look_at
