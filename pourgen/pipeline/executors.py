@@ -53,12 +53,15 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child
         pass
 
 
-def _tail(path: Path, lines: int = 3) -> str:
+def _tail(path: Path, offset: int, lines: int = 1) -> str:
+    """The last ``lines`` lines a job wrote to its log after byte ``offset`` (this attempt)."""
     try:
-        text = path.read_text(errors="replace").strip().splitlines()
+        with open(path, "rb") as f:
+            f.seek(offset)
+            text = f.read().decode(errors="replace").strip().splitlines()
     except OSError:
         return ""
-    return " | ".join(text[-lines:])
+    return " | ".join(line.strip() for line in text[-lines:])
 
 
 class _Scheduler:
@@ -119,12 +122,12 @@ class LocalExecutor:
         logs = Path(dataset_dir) / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         sched = _Scheduler(Path(dataset_dir), jobs, retries)
-        running: dict[str, tuple[subprocess.Popen, Job, Path, float]] = {}
+        running: dict[str, tuple[subprocess.Popen, Job, Path, int, float]] = {}
         try:
             while sched.busy or running:
                 for job in sched.ready(self.workers - len(running)):
                     running[job.key] = self._start(dataset_dir, job, logs)
-                for key, (proc, job, log, started) in list(running.items()):
+                for key, (proc, job, log, offset, started) in list(running.items()):
                     if proc.poll() is None:
                         continue
                     del running[key]
@@ -132,7 +135,7 @@ class LocalExecutor:
                         sched.succeeded(job)
                         on_done(job, time.perf_counter() - started)
                     else:
-                        why = _tail(log) or f"worker exited with code {proc.returncode}"
+                        why = _tail(log, offset) or f"worker exited with code {proc.returncode}"
                         if proc.returncode < 0:
                             why = f"worker killed by signal {-proc.returncode}; {why}"
                         sched.errored(job, why, str(log))
@@ -145,6 +148,7 @@ class LocalExecutor:
     def _start(self, dataset_dir: Path, job: Job, logs: Path):
         log = logs / _log_name(job.key)
         with open(log, "ab") as out:
+            offset = out.tell()
             proc = subprocess.Popen(
                 [sys.executable, "-m", "pourgen.pipeline.worker", str(dataset_dir)],
                 stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT,
@@ -152,7 +156,7 @@ class LocalExecutor:
             )
         proc.stdin.write(json.dumps(job.as_dict()).encode())
         proc.stdin.close()
-        return proc, job, log, time.perf_counter()
+        return proc, job, log, offset, time.perf_counter()
 
 
 class RayExecutor:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +17,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = pytest.mark.slow
-pytest.importorskip("pourgen.sim.pour")  # TEMP until the simulate stage lands
 
 TINY = """
 name = "tiny"
@@ -53,9 +53,20 @@ def generate(config: Path, out: Path, *extra: str, env: dict | None = None, wait
 
 
 def tree(folder: Path) -> dict[str, bytes]:
-    """Every file of a dataset except the per-job logs, by relative path."""
-    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and "logs" not in p.relative_to(folder).parts}
+    """Every file of a dataset but the per-job logs, by relative path; meta.json files
+    without their wall-clock timings (the only bytes two runs may differ in)."""
+    from pourgen.records import comparable_meta
+
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        rel = p.relative_to(folder)
+        if not p.is_file() or "logs" in rel.parts:
+            continue
+        data = p.read_bytes()
+        if p.name == "meta.json":
+            data = json.dumps(comparable_meta(json.loads(data)), sort_keys=True).encode()
+        out[rel.as_posix()] = data
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -103,8 +114,15 @@ def test_kill_9_then_resume_gives_identical_files(reference, tmp_path):
     assert not [p for p in out.rglob("*.tmp")], "nothing half-written survives"
 
 
-def test_failing_job_is_retried_then_reported(tmp_path):
-    out = tmp_path / "ds"
+def seeded(reference: Path, out: Path) -> Path:
+    """A dataset folder that already holds the reference's complete simulation, so a test
+    of rendering and executors need not simulate again (complete records are skipped)."""
+    shutil.copytree(reference / "sims", out / "sims")
+    return out
+
+
+def test_failing_job_is_retried_then_reported(reference, tmp_path):
+    out = seeded(reference, tmp_path / "ds")
     bad = "render:cup-bowl-f60-slow-r0001"
     for mode in ("raise", "crash"):
         result = generate(tiny_config(tmp_path), out, "--retries", "1",
@@ -124,7 +142,7 @@ def test_failing_job_is_retried_then_reported(tmp_path):
 
 def test_ray_executor_gives_the_same_index(reference, tmp_path):
     pytest.importorskip("ray")
-    out = tmp_path / "ds"
+    out = seeded(reference, tmp_path / "ds")
     result = generate(tiny_config(tmp_path), out, "--executor", "ray",
                       env={"RAY_TMPDIR": "/tmp", "RAY_USAGE_STATS_ENABLED": "0"})
     assert result.returncode == 0, result.stdout + result.stderr
