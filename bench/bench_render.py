@@ -11,6 +11,7 @@ like the solver's quick preset, 9k-25k triangles; 30 frames, replayed):
 
 from __future__ import annotations
 
+import os
 import sys
 import tempfile
 import time
@@ -60,14 +61,18 @@ def main() -> None:
             renderer.set_backdrop_image(backdrops[k])
             return renderer.render_plain(camera, poses[k], liquids[k], backdrop_m)
 
+        cpu_ms: dict[str, float] = {}
+
         def timed(step, finish=None) -> float:
+            """Wall seconds per frame; CPU ms per frame (all threads, llvmpipe's too) noted."""
             for k in range(FRAMES):  # warm up: shader compilation, buffer growth
                 step(k)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.process_time()
             for i in range(n):
                 step(i % FRAMES)
             if finish is not None:
                 finish()
+            cpu_ms[step.__name__] = (time.process_time() - cpu) / n * 1e3
             return (time.perf_counter() - start) / n
 
         full_s = timed(full)
@@ -81,12 +86,16 @@ def main() -> None:
         triangles = int(np.mean([len(m.faces) for m in liquids]))
         gl = renderer.ctx.info.get("GL_RENDERER", "?")
         renderer.release()
-    print(f"{gl}, {WIDTH}x{HEIGHT}, liquid ~{triangles} triangles, {n} frames each")
-    print(f"full set (rgb+labels+depth, read back): {1 / full_s:.1f} fps ({full_s * 1e3:.2f} ms)")
-    print(f"full set + 3 PNG writes:                {1 / png_s:.1f} fps ({png_s * 1e3:.2f} ms)")
-    print(f"plain one-pass colour render:           {1 / plain_s:.1f} fps ({plain_s * 1e3:.2f} ms)")
+    load = os.getloadavg()[0]
+    print(f"{gl}, {WIDTH}x{HEIGHT}, liquid ~{triangles} triangles, {n} frames each, "
+          f"{os.cpu_count()} cores, load average {load:.1f}")
+    for label, name, seconds in (("full set (rgb+labels+depth, read back)", "full", full_s),
+                                 ("full set + 3 PNG writes", "full_png", png_s),
+                                 ("plain one-pass colour render", "plain", plain_s)):
+        print(f"{label:40s} {1 / seconds:6.1f} fps  {seconds * 1e3:6.2f} ms wall  {cpu_ms[name]:6.2f} ms CPU")
     print(f"full / plain frame time: {full_s / plain_s:.2f}")
-    where = f"{WIDTH}x{HEIGHT}, {gl}, liquid ~{triangles} triangles"
+    where = (f"{WIDTH}x{HEIGHT}, {gl}, liquid ~{triangles} triangles, load average {load:.1f} on "
+             f"{os.cpu_count()} cores, {cpu_ms['full']:.1f} ms CPU per frame")
     record(results, {
         "render_full_fps": (1 / full_s, "fps", f"rgb with refracting liquid + labels + depth, read back; {where}"),
         "render_full_vs_plain_ratio": (full_s / plain_s, "ratio (frame time)",

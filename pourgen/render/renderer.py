@@ -189,18 +189,24 @@ class Renderer:
     # ---- sequence set-up -------------------------------------------------------------
     def set_texture(self, key: str, image: np.ndarray) -> None:
         """Upload an (H, W, 3) uint8 image (top row first) as texture ``key``: "table",
-        "environment" (equirectangular, zenith row first), "backdrop", or a container's."""
+        "environment" (equirectangular, zenith row first), "backdrop", or a container's.
+        Table and container textures repeat and are mip-mapped (no moire far away)."""
         image = np.ascontiguousarray(np.asarray(image)[..., :3], dtype=np.uint8)
         h, w = image.shape[:2]
+        tiled = key == "table" or key.startswith("container:")
         tex = self.textures.get(key)
         if tex is None or tex.size != (w, h):
             if tex is not None:
                 tex.release()
             tex = self.ctx.texture((w, h), 3, alignment=1)
-            tex.filter = (self.mgl.LINEAR, self.mgl.LINEAR)
             tex.repeat_x = tex.repeat_y = key != "backdrop"
             self.textures[key] = tex
         tex.write(image.tobytes())
+        if tiled:
+            tex.build_mipmaps()
+            tex.filter = (self.mgl.LINEAR_MIPMAP_LINEAR, self.mgl.LINEAR)
+        else:
+            tex.filter = (self.mgl.LINEAR, self.mgl.LINEAR)
 
     def set_container(self, name: str, mesh: MeshData, texture: np.ndarray, visible_class: int,
                       tiles: tuple[float, float] = (3.0, 12.0)) -> None:

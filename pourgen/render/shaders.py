@@ -62,15 +62,22 @@ layout(location = 2) out vec4 o_rgb;
 layout(location = 3) out vec4 o_labels;
 layout(location = 4) out uint o_depth_mm;
 void main() {
-    vec2 uv;
+    vec3 albedo;
     if (u_mapping == 0) {
-        uv = vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale;
+        // Around the axis; the derivatives come from whichever of two parametrisations
+        // has no seam here, so the mip level stays right across the atan wrap.
+        float turn = atan(v_body.y, v_body.x) / TAU;
+        vec2 uv = vec2(turn, v_body.z) * u_tex_scale;
+        vec2 shifted = vec2(fract(turn + 0.5), v_body.z) * u_tex_scale;
+        vec2 dx = dFdx(uv), dy = dFdy(uv), dx2 = dFdx(shifted), dy2 = dFdy(shifted);
+        dx.x = abs(dx.x) < abs(dx2.x) ? dx.x : dx2.x;
+        dy.x = abs(dy.x) < abs(dy2.x) ? dy.x : dy2.x;
+        albedo = textureGrad(u_texture, uv, dx, dy).rgb;
     } else if (u_mapping == 1) {
-        uv = v_world.xy * u_tex_scale;
+        albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;
     } else {
-        uv = v_body.xy * u_tex_scale + u_tex_offset;
+        albedo = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0).rgb;
     }
-    vec3 albedo = textureLod(u_texture, uv, 0.0).rgb;
     vec3 rgb = albedo;
     if (u_lit == 1) {
         vec3 n = normalize(v_normal_world);
