@@ -23,7 +23,8 @@ import numpy as np
 from pourgen.errors import UserError
 
 ASSET_SEED = 2016
-TEXTURE_SIZE = 256
+TEXTURE_SIZE = 128  # container textures: about their size on screen at 400x300
+TABLE_TEXTURE_SIZE = 256
 ROLES = ("pourer", "target")
 TEXTURES_PER_ROLE = 6
 VIDEOS = 8
@@ -65,7 +66,7 @@ def _palette(rng: np.random.Generator, n: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=32)
 def container_texture(role: str, index: int) -> np.ndarray:
-    """Built-in texture ``index`` (0-5) of ``role`` ("pourer" or "target"): (256, 256, 3) uint8."""
+    """Built-in texture ``index`` (0-5) of ``role`` ("pourer" or "target"): (128, 128, 3) uint8."""
     if role not in ROLES or not 0 <= index < TEXTURES_PER_ROLE:
         raise UserError(f"no built-in {role} texture {index}: roles {ROLES}, indices 0-{TEXTURES_PER_ROLE - 1}")
     rng = _rng("texture", role, index)
@@ -102,7 +103,7 @@ def container_texture(role: str, index: int) -> np.ndarray:
 def table_texture() -> np.ndarray:
     """A light wood-like table top, tileable, (256, 256, 3) uint8."""
     rng = _rng("table")
-    n = TEXTURE_SIZE
+    n = TABLE_TEXTURE_SIZE
     yy, xx = np.mgrid[0:n, 0:n] / n
     warp = periodic_noise(rng, (n, n), 2.2)
     rings = np.sin(2 * math.pi * (8 * yy + 2.5 * warp)) * 0.5 + 0.5
@@ -268,8 +269,19 @@ def background_video(spec: int | str):
 
 
 def texture_image(spec: int | str, role: str) -> np.ndarray:
-    """A built-in container texture by index (0-5) or a user's image by path."""
-    return container_texture(role, spec) if isinstance(spec, int) else load_image(spec, f"{role} texture")
+    """A built-in container texture by index (0-5) or a user's image by path, the latter
+    area-filtered down to at most TEXTURE_SIZE pixels a side (containers are not
+    mip-mapped: a large photo would alias)."""
+    if isinstance(spec, int):
+        return container_texture(role, spec)
+    import cv2
+
+    image = load_image(spec, f"{role} texture")
+    scale = TEXTURE_SIZE / max(image.shape[:2])
+    if scale < 1.0:
+        size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    return image
 
 
 def environment_image(spec: str) -> np.ndarray:

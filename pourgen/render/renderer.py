@@ -180,6 +180,7 @@ class Renderer:
         self.table = _GpuMesh(ctx, self.progs)
         self.table.upload(_quad(TABLE_HALF_SIZE_M, TABLE_HALF_SIZE_M))
         self.backdrop = _GpuMesh(ctx, self.progs)
+        self.backdrop.upload(_quad(1.0, 1.0))
         self.textures: dict[str, object] = {}
         self.set_texture("table", np.full((2, 2, 3), 160, np.uint8))
         self.set_texture("environment", np.full((2, 4, 3), 128, np.uint8))
@@ -190,10 +191,10 @@ class Renderer:
     def set_texture(self, key: str, image: np.ndarray) -> None:
         """Upload an (H, W, 3) uint8 image (top row first) as texture ``key``: "table",
         "environment" (equirectangular, zenith row first), "backdrop", or a container's.
-        Table and container textures repeat and are mip-mapped (no moire far away)."""
+        The table's texture is mip-mapped (it recedes to the horizon); container textures
+        are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
         image = np.ascontiguousarray(np.asarray(image)[..., :3], dtype=np.uint8)
         h, w = image.shape[:2]
-        tiled = key == "table" or key.startswith("container:")
         tex = self.textures.get(key)
         if tex is None or tex.size != (w, h):
             if tex is not None:
@@ -202,14 +203,14 @@ class Renderer:
             tex.repeat_x = tex.repeat_y = key != "backdrop"
             self.textures[key] = tex
         tex.write(image.tobytes())
-        if tiled:
+        if key == "table":
             tex.build_mipmaps()
-            tex.filter = (self.mgl.LINEAR_MIPMAP_LINEAR, self.mgl.LINEAR)
+            tex.filter = (self.mgl.LINEAR_MIPMAP_NEAREST, self.mgl.LINEAR)
         else:
             tex.filter = (self.mgl.LINEAR, self.mgl.LINEAR)
 
     def set_container(self, name: str, mesh: MeshData, texture: np.ndarray, visible_class: int,
-                      tiles: tuple[float, float] = (3.0, 12.0)) -> None:
+                      tiles: tuple[float, float] = (2.0, 8.0)) -> None:
         """Container ``name`` (body-frame mesh, z its axis) with its texture wrapped
         ``tiles[0]`` times around the axis and ``tiles[1]`` times per metre of height."""
         if name in self.containers:
@@ -230,17 +231,17 @@ class Renderer:
         return np.diag([1.0, -1.0, 1.0, 1.0]) @ camera.projection()
 
     def _backdrop_model(self, camera: Camera, distance_m: float) -> tuple[np.ndarray, tuple, tuple]:
-        """Model matrix and texture mapping of a quad filling the frustum at ``distance_m``."""
+        """Model matrix (the unit quad scaled) and texture mapping of a quad filling the
+        frustum at ``distance_m`` in front of the camera."""
         half_h = 1.01 * distance_m * math.tan(camera.vfov_rad / 2.0)
         half_w = half_h * camera.width / camera.height
-        self.backdrop.upload(_quad(half_w, half_h))
-        model = camera.pose.copy()
+        model = camera.pose @ np.diag([half_w, half_h, 1.0, 1.0])
         model[:3, 3] = camera.pose[:3, 3] - distance_m * camera.pose[:3, 2]
         tw, th = self.textures["backdrop"].size
         # Cover the image with the video frame, cropping its longer side; rows top-down.
         aspect, video_aspect = camera.width / camera.height, tw / th
         crop_u, crop_v = min(1.0, aspect / video_aspect), min(1.0, video_aspect / aspect)
-        return model, (crop_u / (2.0 * half_w), -crop_v / (2.0 * half_h)), (0.5, 0.5)
+        return model, (crop_u / 2.0, -crop_v / 2.0), (0.5, 0.5)
 
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
                      poses: dict[str, np.ndarray], backdrop_distance_m: float,

@@ -29,8 +29,9 @@ from pourgen.render.variables import RenderVariables, apply_overrides, sample_re
 from pourgen.rng import generator
 
 DEPTH_DOC = "uint16 millimetres along the camera axis; 0 = no surface (the backdrop is a picture, not a surface)"
-# Container textures wrap 3 times around the axis and repeat every 8 cm of height.
-TEXTURE_TILES = (3.0, 12.5)
+# Container textures wrap twice around the axis and repeat every 12.5 cm of height: at
+# 400x300 a 128-px texture then maps about 1-2 texels to a pixel (no mip-maps needed).
+TEXTURE_TILES = (2.0, 8.0)
 
 
 def render_id(sim_id: str, seed: int, index: int, settings: dict[str, Any]) -> str:

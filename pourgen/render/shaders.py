@@ -64,17 +64,9 @@ layout(location = 4) out uint o_depth_mm;
 void main() {
     vec3 albedo;
     if (u_mapping == 0) {
-        // Around the axis; the derivatives come from whichever of two parametrisations
-        // has no seam here, so the mip level stays right across the atan wrap.
-        float turn = atan(v_body.y, v_body.x) / TAU;
-        vec2 uv = vec2(turn, v_body.z) * u_tex_scale;
-        vec2 shifted = vec2(fract(turn + 0.5), v_body.z) * u_tex_scale;
-        vec2 dx = dFdx(uv), dy = dFdy(uv), dx2 = dFdx(shifted), dy2 = dFdy(shifted);
-        dx.x = abs(dx.x) < abs(dx2.x) ? dx.x : dx2.x;
-        dy.x = abs(dy.x) < abs(dy2.x) ? dy.x : dy2.x;
-        albedo = textureGrad(u_texture, uv, dx, dy).rgb;
+        albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
     } else if (u_mapping == 1) {
-        albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;
+        albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;  // mip-mapped: the table recedes
     } else {
         albedo = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0).rgb;
     }
