@@ -108,6 +108,14 @@ class Upsample(nn.Module):
         super().__init__()
         # kernel 2s, padding s/2: an (h, w) grid becomes exactly (h*s, w*s).
         self.deconv = nn.ConvTranspose2d(in_channels, 1, 2 * stride, stride, stride // 2)
+        # start as bilinear upsampling of a random projection of the channels (as FCNs
+        # initialise their deconvolutions): smooth maps, no checkerboard from the start
+        k = 2 * stride
+        ramp = 1 - torch.abs(torch.arange(k, dtype=torch.float32) - (k - 1) / 2) / stride
+        with torch.no_grad():
+            mix = torch.randn(in_channels, 1, 1, 1) / in_channels**0.5
+            self.deconv.weight.copy_(mix * (ramp[:, None] * ramp[None, :]))
+            self.deconv.bias.zero_()
 
     def forward(self, z: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
         # z: (N, F, h, w) -> (N, 1, h*s, w*s) -> (N, 1, H, W)

@@ -1,0 +1,78 @@
+"""Datasets over the index: splits, decoding, targets of both tasks, clips and crops."""
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from pourgen.errors import UserError
+from train.data import ClipDataset, load_frame, read_sequences, split_sequences, target_statistics
+
+
+def test_missing_dataset_is_a_user_error(tmp_path):
+    with pytest.raises(UserError, match="no dataset"):
+        read_sequences(tmp_path)
+
+
+def test_split_holds_out_whole_sequences(synthetic_dataset):
+    seqs = read_sequences(synthetic_dataset)
+    train, test = split_sequences(seqs, 0.25, "render", seed=3)
+    assert len(test) == 4 and len(train) == 12
+    assert not {s.render_id for s in train} & {s.render_id for s in test}
+    again = split_sequences(seqs, 0.25, "render", seed=3)[1]
+    assert [s.render_id for s in again] == [s.render_id for s in test]
+    by_sim = split_sequences(seqs, 0.25, "sim", seed=3)
+    assert not {s.sim_id for s in by_sim[0]} & {s.sim_id for s in by_sim[1]}
+
+
+def test_detection_frame_matches_the_pngs(synthetic_dataset):
+    seq = read_sequences(synthetic_dataset)[0]
+    seen = 0
+    for k in range(seq.frames):
+        x, y = load_frame(seq, k, "detection", (64, 48))
+        rgb = iio.imread(seq.frame_path("rgb", k))
+        labels = iio.imread(seq.frame_path("labels", k))  # RGBA
+        assert x.shape == (3, 48, 64) and x.dtype == np.float32
+        assert np.allclose((x + 0.5) * 255, rgb.transpose(2, 0, 1), atol=1e-3)
+        assert np.array_equal(y, labels[..., 3] == 3)
+        seen += y.sum()
+    assert seen > 0  # the stream shows in some frames
+
+
+def test_tracking_frame_is_one_hot_and_amodal(synthetic_dataset):
+    seq = read_sequences(synthetic_dataset)[0]
+    labels = iio.imread(seq.frame_path("labels", 0))
+    x, y = load_frame(seq, 0, "tracking", (64, 48))
+    assert x.shape == (4, 48, 64)
+    assert np.array_equal(x.sum(0), np.ones((48, 64)))
+    assert np.array_equal(x[0] > 0, labels[..., 3] == 1)  # pourer visible
+    assert np.array_equal(y, labels[..., 2] > 0)
+    assert y.any() and not (x[2] > 0).any()  # liquid at frame 0 is all hidden in the cup
+    # a smaller input keeps label values (nearest neighbour only)
+    xs, ys = load_frame(seq, 0, "tracking", (32, 24))
+    assert set(np.unique(xs)) <= {0.0, 1.0} and ys.shape == (24, 32)
+
+
+def test_clips_are_deterministic_and_carry_the_previous_truth(synthetic_dataset):
+    seqs = read_sequences(synthetic_dataset)
+    ds = ClipDataset(seqs, "tracking", (64, 48), clip_len=5, seed=1)
+    a, b = ds[7], ds[7]
+    assert a["x"].shape == (5, 4, 48, 64) and a["y"].shape == (5, 1, 48, 64)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    assert not np.array_equal(ds[8]["x"], a["x"])
+
+
+def test_crops_center_on_liquid(synthetic_dataset):
+    seqs = [s for s in read_sequences(synthetic_dataset) if not s.negative]
+    ds = ClipDataset(seqs, "detection", (64, 48), clip_len=1, seed=0, crop=(24, 16))
+    for i in range(10):
+        item = ds[i]
+        assert item["x"].shape == (1, 3, 16, 24)
+        assert item["y"][-1].sum() > 0
+
+
+def test_target_statistics(synthetic_dataset):
+    seqs = read_sequences(synthetic_dataset)
+    prior, rate = target_statistics(seqs, "tracking", (64, 48), n_frames=10_000, seed=0)
+    ys = [load_frame(s, k, "tracking", (64, 48))[1] for s in seqs for k in range(s.frames)]
+    assert np.allclose(prior, np.mean(ys, axis=0), atol=1e-6)
+    assert rate == pytest.approx(float(np.mean(ys)), abs=1e-6)

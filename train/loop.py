@@ -1,0 +1,301 @@
+"""Training runs: pre-training on crops, then full images, as in the paper.
+
+- ``cnn`` and ``mfcnn``: ``optim.crop_steps`` iterations on crops around visible
+  liquid (the task's target), then ``optim.full_steps`` on full images. The crop-phase
+  weights are kept as ``crop.pt``.
+- ``lstm``: initialised from a crop-trained ``cnn`` (``optim.init_from``, or one trained
+  first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations on clips of
+  ``optim.unroll`` frames, fed the ground truth of the frame before each clip as its
+  first "previous prediction".
+
+The loss is binary cross-entropy on logits with ``pos_weight`` = (1 - p) / p (p: the
+training split's positive pixel rate) unless set. Checkpoints (``last.pt`` every
+``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
+config, the split, the phase and the iteration, and resume exactly: sample ``i`` of a
+phase is a pure function of (seed, rank, i). TensorBoard logs go to ``OUT/tb``. When
+launched by ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in
+DistributedDataParallel and only rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.utils.data import DataLoader
+
+from pourgen import __version__
+from pourgen.errors import UserError
+from pourgen.records import write_json
+from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
+from train.data import ClipDataset, IndexRange, read_sequences, split_sequences, target_statistics, worker_init
+from train.models import MODELS, build_model
+
+log = logging.getLogger("train")
+
+CHECKPOINT_FORMAT = 1
+# a resumed run may change only how long it trains
+RESUMABLE_CHANGES = ("optim.crop_steps", "optim.full_steps", "optim.log_every", "optim.init_from",
+                     "optim.checkpoint_every", "data.workers", "device", "threads")
+
+
+@dataclass(frozen=True)
+class Dist:
+    """Where this process runs: rank, world size, torch device."""
+
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def _setup_dist(cfg: TrainConfig) -> Dist:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    want_cuda = cfg.device == "cuda" or (cfg.device == "auto" and torch.cuda.is_available())
+    if cfg.device == "cuda" and not torch.cuda.is_available():
+        raise UserError("device = cuda but no CUDA device is available (use device = auto or cpu)")
+    if world > 1:
+        if not dist.is_initialized():
+            dist.init_process_group("nccl" if want_cuda else "gloo")
+        local = int(os.environ.get("LOCAL_RANK", "0"))
+        device = torch.device(f"cuda:{local}") if want_cuda else torch.device("cpu")
+        if want_cuda:
+            torch.cuda.set_device(device)
+        return Dist(dist.get_rank(), world, device)
+    return Dist(0, 1, torch.device("cuda") if want_cuda else torch.device("cpu"))
+
+
+def model_kwargs(name: str, cfg: TrainConfig) -> dict[str, Any]:
+    """The keyword arguments of :func:`train.models.build_model` for ``name`` under ``cfg``."""
+    m = cfg.model
+    kw: dict[str, Any] = {"conv_channels": m.conv_channels, "fc_channels": m.fc_channels,
+                          "kernel_size": m.kernel_size}
+    if name == "mfcnn":
+        kw["frames"] = m.frames
+    if name == "lstm":
+        kw["rec_channels"] = m.rec_channels
+    return kw
+
+
+def model_from_checkpoint(ckpt: Mapping[str, Any]) -> nn.Module:
+    """The network stored in a loaded checkpoint, weights restored, in eval mode."""
+    cfg = config_from_dict(ckpt["config"])
+    model = build_model(ckpt["model"], ckpt["task"], **model_kwargs(ckpt["model"], cfg))
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # a truncated or foreign file
+        raise UserError(f"cannot read checkpoint {path}: {exc}") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise UserError(f"{path} is not a pourgen training checkpoint")
+    return ckpt
+
+
+def _save(path: Path, ckpt: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, path)
+
+
+def _clip_len(name: str, cfg: TrainConfig, min_frames: int) -> int:
+    kind = MODELS[name].kind
+    if kind == "frame":
+        return 1
+    if kind == "window":
+        return cfg.model.frames
+    return min(cfg.optim.unroll, min_frames)
+
+
+def _loss(model: nn.Module, kind: str, batch: dict[str, torch.Tensor], criterion: nn.Module,
+          device: torch.device) -> torch.Tensor:
+    x = batch["x"].to(device, non_blocking=True)  # (B, L, C, h, w)
+    y = batch["y"].to(device, non_blocking=True)  # (B, L, 1, h, w)
+    if kind == "frame":
+        return criterion(model(x[:, -1]), y[:, -1])  # (B, 1, h, w)
+    if kind == "window":
+        return criterion(model(x), y[:, -1])  # last frame of the window
+    prev = batch["prev"].to(device, non_blocking=True)  # (B, 1, h, w): truth before the clip
+    return criterion(model(x, prev), y)  # (B, L, 1, h, w)
+
+
+def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> list[str]:
+    keys = []
+    for k in sorted(set(stored) | set(given)):
+        a, b = stored.get(k), given.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            keys += _diff(a, b, f"{prefix}{k}.")
+        elif a != b:
+            keys.append(f"{prefix}{k}")
+    return keys
+
+
+def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_dir: Path,
+          model: str, task: str, overrides: Mapping[str, Any] | list[str] | None = None,
+          resume: bool = False) -> Path:
+    """Train network ``model`` on ``task`` over ``dataset_dir``; returns ``OUT/final.pt``.
+
+    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys.
+    With ``resume``, continues from ``OUT/last.pt`` (a finished run returns at once);
+    without it, an ``out_dir`` that already holds a run is an error.
+    """
+    if model not in MODELS:
+        raise UserError(f"unknown model {model!r}: allowed models are {', '.join(MODELS)}")
+    cfg = load_train_config(config, task, overrides)
+    out_dir = Path(out_dir)
+    final, last = out_dir / "final.pt", out_dir / "last.pt"
+    ckpt = None
+    if resume and final.is_file():
+        return final
+    if resume and last.is_file():
+        ckpt = load_checkpoint(last)
+        changed = [k for k in _diff(ckpt["config"], config_to_dict(cfg)) if k not in RESUMABLE_CHANGES]
+        if changed or (ckpt["model"], ckpt["task"]) != (model, task):
+            raise UserError(f"cannot resume {last}: it was a {ckpt['model']} {ckpt['task']} run and "
+                            f"differs in {', '.join(changed) or 'model/task'}")
+        stored = config_from_dict(ckpt["config"])
+        cfg = replace(stored, optim=replace(stored.optim, crop_steps=cfg.optim.crop_steps,
+                                            full_steps=cfg.optim.full_steps,
+                                            log_every=cfg.optim.log_every,
+                                            checkpoint_every=cfg.optim.checkpoint_every),
+                      data=replace(stored.data, workers=cfg.data.workers),
+                      device=cfg.device, threads=cfg.threads)
+    elif not resume and (final.is_file() or last.is_file()):
+        raise UserError(f"{out_dir} already holds a training run: resume it or choose another output")
+    return _run(cfg, Path(dataset_dir), out_dir, model, task, ckpt)
+
+
+def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: str,
+         ckpt: dict[str, Any] | None) -> Path:
+    torch.set_num_threads(cfg.threads)
+    where = _setup_dist(cfg)
+    seqs = read_sequences(dataset_dir)
+    train_seqs, test_seqs = split_sequences(seqs, cfg.data.test_fraction, cfg.data.split_by, cfg.seed)
+    size = tuple(cfg.data.size)
+    kind = MODELS[name].kind
+    out_dir.mkdir(parents=True, exist_ok=True)
+    last = out_dir / "last.pt"
+
+    init_from = ""
+    if kind == "recurrent":
+        init_from = cfg.optim.init_from or ""
+        if not init_from:  # the paper: the lstm starts from the crop-trained cnn
+            init_from = str(_crop_trained_cnn(cfg, dataset_dir, out_dir / "cnn_crop", task))
+            cfg = replace(cfg, optim=replace(cfg.optim, init_from=init_from))
+
+    torch.manual_seed(cfg.seed)
+    net = build_model(name, task, **model_kwargs(name, cfg))
+    if ckpt is None and init_from:
+        copied = net.init_from(load_checkpoint(Path(init_from))["state_dict"])
+        log.info("lstm initialised from %s (%d tensors)", init_from, len(copied))
+    net.to(where.device)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
+
+    if ckpt is not None:
+        net.load_state_dict(ckpt["state_dict"])
+        opt.load_state_dict(ckpt["optimizer"])
+        pos_weight = float(ckpt["pos_weight"])
+        positive_rate = float(ckpt["positive_rate"])
+    else:
+        _, positive_rate = target_statistics(train_seqs, task, size, cfg.data.stat_frames, cfg.seed)
+        pos_weight = cfg.optim.pos_weight or min(
+            cfg.optim.max_pos_weight, (1 - positive_rate) / max(positive_rate, 1e-6))
+    criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
+    module = net
+    if where.world > 1:
+        net = nn.parallel.DistributedDataParallel(
+            net, device_ids=[where.device.index] if where.device.type == "cuda" else None)
+
+    writer = None
+    if where.main:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out_dir / "tb"))
+        write_json(out_dir / "config.json", {"model": name, "task": task,
+                                             "config": config_to_dict(cfg)})
+    min_frames = min(s.frames for s in train_seqs)
+    base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task,
+            "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir),
+            "split": {"train": [s.render_id for s in train_seqs],
+                      "test": [s.render_id for s in test_seqs]},
+            "pos_weight": pos_weight, "positive_rate": positive_rate,
+            "version": __version__, "torch": torch.__version__, "init_from": init_from or None}
+
+    def checkpoint(path: Path, phase: str, step: int, done: bool) -> None:
+        if where.main:
+            _save(path, {**base, "state_dict": module.state_dict(), "optimizer": opt.state_dict(),
+                         "phase": phase, "step": step, "done": done})
+
+    phases = [("crop", cfg.optim.crop_steps, cfg.optim.crop_batch, tuple(cfg.data.crop_size)),
+              ("full", cfg.optim.full_steps, cfg.optim.batch, None)]
+    if kind == "recurrent":  # starts from the crop-trained cnn instead
+        phases = phases[1:]
+    order = [p[0] for p in phases]
+    start = time.time()
+    for phase, steps, batch_size, crop in phases:
+        first = 0
+        if ckpt is not None:  # resuming: skip earlier phases, continue the current one
+            if order.index(phase) < order.index(ckpt["phase"]):
+                continue
+            if phase == ckpt["phase"]:
+                first = min(int(ckpt["step"]), steps)
+        clip = _clip_len(name, cfg, min_frames)
+        data = ClipDataset(train_seqs, task, size, clip, seed=cfg.seed + (phase == "full"),
+                           rank=where.rank, pad_start=(kind == "window"), crop=crop)
+        loader = DataLoader(data, batch_size=batch_size,
+                            sampler=IndexRange(first * batch_size, steps * batch_size),
+                            num_workers=cfg.data.workers, worker_init_fn=worker_init,
+                            pin_memory=where.device.type == "cuda")
+        net.train()
+        for step, batch in enumerate(loader, start=first):
+            loss = _loss(net, kind, batch, criterion, where.device)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.optim.grad_clip > 0:
+                nn.utils.clip_grad_norm_(net.parameters(), cfg.optim.grad_clip)
+            opt.step()
+            loss_value, done_steps = float(loss.detach()), step + 1
+            if writer is not None and (done_steps % cfg.optim.log_every == 0 or done_steps == steps):
+                writer.add_scalar(f"{phase}/loss", loss_value, done_steps)
+                log.info("%s %s %s step %d/%d loss %.4f (%.0f s)", task, name, phase, done_steps,
+                         steps, loss_value, time.time() - start)
+            if done_steps % cfg.optim.checkpoint_every == 0 and done_steps < steps:
+                checkpoint(last, phase, done_steps, False)
+        checkpoint(last, phase, steps, True)
+        if phase == "crop":
+            checkpoint(out_dir / "crop.pt", phase, steps, True)
+    if writer is not None:
+        writer.close()
+    checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True)
+    if where.world > 1:
+        dist.barrier()
+    return out_dir / "final.pt"
+
+
+def _crop_trained_cnn(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, task: str) -> Path:
+    """A cnn trained on crops only (the lstm's starting point), resumed if present."""
+    crop = out_dir / "crop.pt"
+    if crop.is_file():
+        return crop
+    cnn_cfg = replace(cfg, optim=replace(cfg.optim, full_steps=0, init_from=""))
+    ckpt = load_checkpoint(out_dir / "last.pt") if (out_dir / "last.pt").is_file() else None
+    _run(cnn_cfg, dataset_dir, out_dir, "cnn", task, ckpt)
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        dist.barrier()
+    return crop
