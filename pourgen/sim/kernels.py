@@ -1,9 +1,11 @@
 """Taichi kernels of the free-surface LBM (see :mod:`pourgen.sim.solver` for the method).
 
-Every kernel takes its arrays as taichi ndarrays and the grid size from their shapes, so
-one compiled kernel (cached on disk by taichi's offline cache) serves every grid size.
-Arrays are padded by one cell on every side: interior cells are 1..n per axis, the
-padding is solid wall (or, along periodic axes, never read: indices wrap).
+Every kernel takes its arrays as taichi fields (template arguments: taichi compiles a
+kernel per field layout and keeps it in its offline cache, so a grid size is compiled
+once per machine; fields run about twice as fast as ndarrays here) and reads the grid
+size from their shapes. Arrays are padded by one cell on every side: interior cells are
+1..n per axis, the padding is solid wall (or, along periodic axes, never read: indices
+wrap).
 
 Each kernel writes only its own cell, and reads only neighbour values the kernel does not
 change, or flag bits that read the same before and after the change: results do not
@@ -18,11 +20,9 @@ _C = L.C
 _W = L.W
 _OPP = L.OPP
 
-F19 = ti.types.ndarray(dtype=ti.types.vector(19, ti.f32), ndim=4)  # (2, X, Y, Z) buffers
-U8 = ti.types.ndarray(dtype=ti.u8, ndim=3)
-F32 = ti.types.ndarray(dtype=ti.f32, ndim=3)
-V3 = ti.types.ndarray(dtype=ti.types.vector(3, ti.f32), ndim=3)
-I32 = ti.types.ndarray(dtype=ti.i32, ndim=1)
+# field arguments: (2, X, Y, Z) x 19 float32 distributions (two buffers), (X, Y, Z) u8
+# flags, (X, Y, Z) float32 scalars, (X, Y, Z) x 3 float32 wall velocity, (1,) int32
+F19 = U8 = F32 = V3 = I32 = ti.template()
 
 #: fill offset for interface conversions (Thuerey 2007): avoids flickering cells.
 KAPPA = 1e-3
@@ -30,6 +30,8 @@ KAPPA = 1e-3
 LONELY_FILL = 0.1
 #: a fluid/interface density outside this range (or NaN) is a blow-up.
 RHO_MIN, RHO_MAX = 0.2, 5.0
+#: a fluid cell keeps a mass-density difference below this (float32 rounding noise).
+ROUNDING_EXCESS = 1e-6
 
 OBST_NONE = 0
 OBST_STATIC = 1  # static obstacles and the domain wall
@@ -317,7 +319,12 @@ def final_liquid(fl):
 
 @ti.kernel
 def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template()):
-    """Apply the conversions; mass outside [0, rho] is split among liquid neighbours."""
+    """Apply the conversions; mass outside [0, rho] is split among liquid neighbours.
+
+    A fluid cell's mass differs from its density by float32 rounding noise after most
+    steps; below ``ROUNDING_EXCESS`` that difference stays in the cell (still counted,
+    still conserved), which spares the neighbour count for the bulk of the liquid.
+    """
     n = interior(flag)
     for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
         for k in range(1, n[2] + 1):
@@ -331,8 +338,11 @@ def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti
                 ph = 0.0
                 if fl == L.FLUID or fl == L.IF:
                     ex = m - r
-                    m = r
                     ph = 1.0
+                    if fl == L.FLUID and ti.abs(ex) < ROUNDING_EXCESS:
+                        ex = 0.0
+                    else:
+                        m = r
                     flag[i, j, k] = ti.u8(L.FLUID)
                 elif fl == L.INTERFACE or fl == L.GI:
                     if m > r:
@@ -346,16 +356,18 @@ def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti
                     ex = m
                     m = 0.0
                     flag[i, j, k] = ti.u8(L.GAS)
-                cnt = 0
-                for q in ti.static(range(1, 19)):
-                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    if final_liquid(flag[a, b, c]):
-                        cnt += 1
-                if cnt > 0:
-                    massex[i, j, k] = ex / cnt
-                else:
-                    massex[i, j, k] = 0.0
-                    m += ex  # nobody to take it: it stays here
+                share = 0.0
+                if ex != 0.0:
+                    cnt = 0
+                    for q in ti.static(range(1, 19)):
+                        a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                        if final_liquid(flag[a, b, c]):
+                            cnt += 1
+                    if cnt > 0:
+                        share = ex / cnt
+                    else:
+                        m += ex  # nobody to take it: it stays here
+                massex[i, j, k] = share
                 mass[i, j, k] = m
                 phi[i, j, k] = ph
 
@@ -403,7 +415,7 @@ def absorb_excess(flag: U8, mass: F32, massex: F32, periodic: ti.template()):
 
 
 @ti.kernel
-def classify_cover(occ: U8, code: ti.i32, obst: U8, transit: U8, wall_u: V3,
+def classify_cover(occ: ti.types.ndarray(dtype=ti.u8, ndim=3), code: ti.i32, obst: U8, transit: U8, wall_u: V3,
                    rot_t: ti.types.matrix(3, 3, ti.f32), t: ti.types.vector(3, ti.f32),
                    body_origin: ti.types.vector(3, ti.f32), inv_pitch: ti.f32,
                    v: ti.types.vector(3, ti.f32), w: ti.types.vector(3, ti.f32),

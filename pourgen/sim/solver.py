@@ -34,6 +34,7 @@ the bounce-back.
 
 import math
 import os
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -148,17 +149,13 @@ class FreeSurfaceLBM:
         self._g = float(units.gravity_lattice)
         self._les_c = 18.0 * self.smagorinsky**2
         nx, ny, nz = self.shape
-        padded = (nx + 2, ny + 2, nz + 2)
-        self._f = ti.Vector.ndarray(19, ti.f32, shape=(2,) + padded)
-        self._flag = ti.ndarray(ti.u8, shape=padded)
-        self._mass = ti.ndarray(ti.f32, shape=padded)
-        self._massex = ti.ndarray(ti.f32, shape=padded)
-        self._phi = ti.ndarray(ti.f32, shape=padded)
-        self._rho = ti.ndarray(ti.f32, shape=padded)
-        self._obst = ti.ndarray(ti.u8, shape=padded)
-        self._transit = ti.ndarray(ti.u8, shape=padded)
-        self._wall_u = ti.Vector.ndarray(3, ti.f32, shape=padded)
-        self._bad = ti.ndarray(ti.i32, shape=(1,))
+        fields = _acquire_fields((nx + 2, ny + 2, nz + 2))
+        weakref.finalize(self, _release_fields, fields)
+        self._f = fields.f
+        self._flag, self._obst, self._transit = fields.flag, fields.obst, fields.transit
+        self._mass, self._massex = fields.mass, fields.massex
+        self._phi, self._rho = fields.phi, fields.rho
+        self._wall_u, self._bad = fields.wall_u, fields.bad
         self._cur = 0  # which buffer of _f holds the current distributions
         self.steps = 0
         self._started = False
@@ -503,6 +500,51 @@ class FreeSurfaceLBM:
         for name, mv in self._moving.items():
             mv.pose = np.asarray(d[f"pose/{name}"], dtype=np.float64)
             mv.pose_step = int(d[f"pose_step/{name}"])
+
+
+@dataclass
+class _Fields:
+    """One solver's taichi fields, padded grid shape (X, Y, Z)."""
+
+    shape: tuple
+    f: object  # (2, X, Y, Z) x 19 float32: two buffers of distributions
+    flag: object  # (X, Y, Z) u8 cell flags (lattice.FLUID, ...)
+    obst: object  # (X, Y, Z) u8 obstacle id (0 none, 1 static/wall, 2.. moving)
+    transit: object  # (X, Y, Z) u8 scratch for obstacle moves
+    mass: object  # (X, Y, Z) float32
+    massex: object  # (X, Y, Z) float32 excess mass handed to each liquid neighbour
+    phi: object  # (X, Y, Z) float32 fill
+    rho: object  # (X, Y, Z) float32 density
+    wall_u: object  # (X, Y, Z) x 3 float32 wall velocity of solid cells
+    bad: object  # (1,) int32 blow-up flag
+
+
+#: released field sets by padded shape. Taichi compiles a kernel per field it is given
+#: (seconds to tens of seconds for stream_collide), so solvers of a shape already used
+#: in this process reuse its fields and compiled kernels; a process's first field set of
+#: each shape also hits taichi's offline cache from earlier runs.
+_FIELD_POOL: dict = {}
+
+
+def _acquire_fields(shape: tuple) -> _Fields:
+    free = _FIELD_POOL.setdefault(shape, [])
+    if free:
+        return free.pop()
+    fb = ti.FieldsBuilder()
+    f = ti.Vector.field(19, ti.f32)
+    fb.dense(ti.ijkl, (2,) + shape).place(f)
+    flag, obst, transit = (ti.field(ti.u8) for _ in range(3))
+    mass, massex, phi, rho = (ti.field(ti.f32) for _ in range(4))
+    wall_u = ti.Vector.field(3, ti.f32)
+    fb.dense(ti.ijk, shape).place(flag, obst, transit, mass, massex, phi, rho, wall_u)
+    bad = ti.field(ti.i32)
+    fb.dense(ti.i, 1).place(bad)
+    fb.finalize()
+    return _Fields(shape, f, flag, obst, transit, mass, massex, phi, rho, wall_u, bad)
+
+
+def _release_fields(fields: _Fields) -> None:
+    _FIELD_POOL.setdefault(fields.shape, []).append(fields)
 
 
 def _rigid_velocity(pose_a: np.ndarray, pose_b: np.ndarray, elapsed_s: float):
