@@ -89,8 +89,8 @@ def _quad(half_x: float, half_y: float) -> MeshData:
 
 
 class _GpuMesh:
-    """Vertex and index buffers of one mesh with a vertex array per program; buffers are
-    reused (and grown when needed) when the mesh changes every frame."""
+    """Vertex and index buffers of one mesh with a vertex array per program (made on first
+    use); buffers are reused (and grown when needed) when the mesh changes every frame."""
 
     def __init__(self, ctx, programs):
         self.ctx, self.programs = ctx, programs
@@ -107,16 +107,20 @@ class _GpuMesh:
             self.release()
             self.vbo = self.ctx.buffer(reserve=max(len(vdata), 1024) * 3 // 2)
             self.ibo = self.ctx.buffer(reserve=max(len(idata), 1024) * 3 // 2)
-            for key, prog in self.programs.items():
-                attrs = [a for a in ("in_position", "in_normal") if prog.get(a, None) is not None]
-                fmt = "3f 3f" if "in_normal" in attrs else "3f 12x"
-                self.vaos[key] = self.ctx.vertex_array(prog, [(self.vbo, fmt, *attrs)], self.ibo, 4)
         self.vbo.write(vdata)
         self.ibo.write(idata)
 
     def draw(self, key: str) -> None:
-        if self.count:
-            self.vaos[key].render(vertices=self.count)
+        """Draw with program ``key`` of the renderer's programs."""
+        if not self.count:
+            return
+        vao = self.vaos.get(key)
+        if vao is None:
+            prog = self.programs[key]
+            attrs = [a for a in ("in_position", "in_normal") if prog.get(a, None) is not None]
+            fmt = "3f 3f" if "in_normal" in attrs else "3f 12x"
+            vao = self.vaos[key] = self.ctx.vertex_array(prog, [(self.vbo, fmt, *attrs)], self.ibo, 4)
+        vao.render(vertices=self.count)
 
     def release(self) -> None:
         for vao in self.vaos.values():
@@ -148,9 +152,9 @@ class Renderer:
             return ctx.program(vertex_shader=shaders.MESH_VS, fragment_shader=fs)
 
         self.progs = {
-            "opaque": program(shaders.OPAQUE_FS),
+            **{kind: program(shaders.opaque_fs(kind)) for kind in shaders.OPAQUE_KINDS},
             "back": program(shaders.LIQUID_BACK_FS),
-            "front": program(shaders.LIQUID_FRONT_FS),
+            "back_closed": program(shaders.LIQUID_BACK_CLOSED_FS),
             "amodal": program(shaders.AMODAL_FS),
         }
 
@@ -246,45 +250,41 @@ class Renderer:
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
                      poses: dict[str, np.ndarray], backdrop_distance_m: float,
                      plain_liquid: bool = False) -> None:
-        ctx, prog = self.ctx, self.progs["opaque"]
+        ctx = self.ctx
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
-        _set(prog, "u_view", view)
-        _set(prog, "u_proj", proj)
-        _set(prog, "u_eye_world", camera.pose[:3, 3])
-        _set_array(prog, "u_light_dir", [d / np.linalg.norm(d) for d in LIGHT_DIRS])
-        _set_array(prog, "u_light_rgb", LIGHT_RGB)
-        _set(prog, "u_ambient_rgb", AMBIENT_RGB)
-        _set(prog, "u_texture", 0)
+        for kind in shaders.OPAQUE_KINDS:
+            prog = self.progs[kind]
+            _set(prog, "u_view", view)
+            _set(prog, "u_proj", proj)
+            _set(prog, "u_eye_world", camera.pose[:3, 3])
+            _set_array(prog, "u_light_dir", [d / np.linalg.norm(d) for d in LIGHT_DIRS])
+            _set_array(prog, "u_light_rgb", LIGHT_RGB)
+            _set(prog, "u_ambient_rgb", AMBIENT_RGB)
+            _set(prog, "u_texture", 0)
         # Front to back, so the depth test rejects hidden table and backdrop fragments early.
         if plain_liquid:
-            self._draw_opaque(self.liquid, "plain_liquid", np.eye(4), 1, (1.0, 1.0), (0.0, 0.0), 1,
-                              float(VISIBLE_LIQUID))
+            self._draw_opaque("table", self.liquid, "plain_liquid", np.eye(4), (1.0, 1.0), float(VISIBLE_LIQUID))
         for name, (gpu, cls, tiles) in self.containers.items():
-            self._draw_opaque(gpu, f"container:{name}", poses[name], 0, (tiles[0], -tiles[1]), (0.0, 0.0),
-                              1, float(cls))
+            self._draw_opaque("container", gpu, f"container:{name}", poses[name], (tiles[0], -tiles[1]), float(cls))
         tile = 1.0 / TABLE_TILE_M
-        self._draw_opaque(self.table, "table", np.eye(4), 1, (tile, tile), (0.0, 0.0), 1, float(VISIBLE_NONE),
-                          specular=0.0)  # matt: no highlight to compute over most of the image
+        self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE))
         model, scale, offset = self._backdrop_model(camera, backdrop_distance_m)
-        self._draw_opaque(self.backdrop, "backdrop", model, 2, scale, offset, 0, float(VISIBLE_NONE), surface=0)
+        self._draw_opaque("backdrop", self.backdrop, "backdrop", model, scale, float(VISIBLE_NONE), offset)
 
-    def _draw_opaque(self, gpu: _GpuMesh, texture: str, model, mapping: int, scale, offset, lit: int,
-                     cls: float, shininess: float = 40.0, specular: float = 0.25, surface: int = 1) -> None:
-        prog = self.progs["opaque"]
+    def _draw_opaque(self, kind: str, gpu: _GpuMesh, texture: str, model, scale, cls: float,
+                     offset=(0.0, 0.0)) -> None:
+        prog = self.progs[kind]
         self.textures[texture].use(location=0)
         _set(prog, "u_model", np.asarray(model, float))
-        _set(prog, "u_mapping", mapping)
         _set(prog, "u_tex_scale", np.asarray(scale, float))
         _set(prog, "u_tex_offset", np.asarray(offset, float))
-        _set(prog, "u_lit", lit)
         _set(prog, "u_class", cls)
-        _set(prog, "u_surface", surface)
-        _set(prog, "u_shininess", shininess)
-        _set(prog, "u_specular", specular)
-        gpu.draw("opaque")
+        _set(prog, "u_shininess", 40.0)
+        _set(prog, "u_specular", 0.25)
+        gpu.draw(kind)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
                        closed: bool) -> None:
@@ -292,7 +292,8 @@ class Renderer:
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
 
-        prog = self.progs["back"]
+        back = "back_closed" if closed else "back"
+        prog = self.progs[back]
         _set(prog, "u_view", view)
         _set(prog, "u_proj", proj)
         _set(prog, "u_model", np.eye(4))
@@ -301,9 +302,10 @@ class Renderer:
         if closed:  # its back faces alone cover its silhouette
             ctx.enable(self.mgl.CULL_FACE)
             ctx.cull_face = "front"
-        self.liquid.draw("back")
+        self.liquid.draw(back)
 
-        prog = self.progs["front"]
+        key = self._front_program(shading)
+        prog = self.progs[key]
         _set(prog, "u_view", view)
         _set(prog, "u_proj", proj)
         _set(prog, "u_model", np.eye(4))
@@ -311,7 +313,6 @@ class Renderer:
         _set(prog, "u_size", np.array([self.width, self.height], float))
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
-        _set(prog, "u_highlights", int(bool(shading.highlights)))
         _set_array(prog, "u_light_dir_view", [view[:3, :3] @ (d / np.linalg.norm(d)) for d in LIGHT_DIRS])
         _set_array(prog, "u_light_rgb", LIGHT_RGB)
         _set(prog, "u_liquid_shininess", 180.0)
@@ -326,7 +327,16 @@ class Renderer:
         # surface) is drawn on both sides, whichever way it winds.
         self.front_fbo.use()
         ctx.cull_face = "back"
-        self.liquid.draw("front")
+        self.liquid.draw(key)
+
+    def _front_program(self, shading: LiquidShading) -> str:
+        """The key of the liquid program for ``shading`` (compiled on first use)."""
+        flags = (shading.ior != 1.0, shading.reflectivity > 0.0, bool(shading.highlights))
+        key = "front:" + "".join("1" if f else "0" for f in flags)
+        if key not in self.progs:
+            self.progs[key] = self.ctx.program(vertex_shader=shaders.MESH_VS,
+                                               fragment_shader=shaders.liquid_front_fs(*flags))
+        return key
 
     def _amodal_pass(self, view: np.ndarray, proj: np.ndarray, poses: dict[str, np.ndarray]) -> None:
         ctx, prog = self.ctx, self.progs["amodal"]

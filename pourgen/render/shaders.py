@@ -32,20 +32,20 @@ void main() {
 }
 """
 
-# Opaque surfaces: containers and table (textured, lit) and the backdrop (unlit video).
-# Writes the colour and camera-axis distance for the liquid pass, and the rgb, labels
-# (visible class in A) and depth outputs, which the liquid pass then overwrites where the
-# liquid is in front.
-OPAQUE_FS = """
+# Opaque surfaces, one program per kind (compile-time branches: llvmpipe would otherwise
+# pay for every branch on every fragment): "container" (texture wrapped about the body z
+# axis, lit from both sides), "table" (planar world-xy texture, lit, matt) and "backdrop"
+# (the video frame, unlit, no depth). Writes the colour and camera-axis distance for the
+# liquid pass, and the rgb, labels (visible class in A) and depth outputs, which the
+# liquid pass then overwrites where the liquid is in front.
+_OPAQUE_FS = """
 #version 330
+#define SURFACE_{kind}
 const float TAU = 6.28318530718;
 uniform sampler2D u_texture;
-uniform int u_mapping;        // 0 cylindrical about body z, 1 planar world xy, 2 backdrop quad
 uniform vec2 u_tex_scale;
 uniform vec2 u_tex_offset;
-uniform int u_lit;
 uniform float u_class;        // visible class written to the labels: 0 table, 1 pourer, 2 target
-uniform int u_surface;        // 0 for the backdrop (a picture: no depth), else 1
 uniform vec3 u_eye_world;
 uniform vec3 u_light_dir[2];  // world, towards the lights
 uniform vec3 u_light_rgb[2];
@@ -62,39 +62,65 @@ layout(location = 2) out vec4 o_rgb;
 layout(location = 3) out vec4 o_labels;
 layout(location = 4) out uint o_depth_mm;
 void main() {
-    vec3 albedo;
-    if (u_mapping == 0) {
-        albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
-    } else if (u_mapping == 1) {
-        albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;  // mip-mapped: the table recedes
-    } else {
-        albedo = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0).rgb;
-    }
+#if defined(SURFACE_CONTAINER)
+    vec3 albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
+#elif defined(SURFACE_TABLE)
+    vec3 albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;  // mip-mapped: the table recedes
+#else
+    vec3 albedo = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0).rgb;
+#endif
+#if defined(SURFACE_BACKDROP)
     vec3 rgb = albedo;
-    if (u_lit == 1) {
-        vec3 n = normalize(v_normal_world);
-        vec3 to_eye = normalize(u_eye_world - v_world);
-        if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
-        rgb = albedo * u_ambient_rgb;
-        for (int i = 0; i < 2; ++i) {
-            float lambert = max(dot(n, u_light_dir[i]), 0.0);
-            vec3 h = normalize(u_light_dir[i] + to_eye);
-            float spec = lambert > 0.0 && u_specular > 0.0 ? pow(max(dot(n, h), 0.0), u_shininess) : 0.0;
-            rgb += u_light_rgb[i] * (albedo * lambert + u_specular * spec);
-        }
+    o_depth_mm = 0u;   // a picture, not a surface
+#else
+    vec3 n = normalize(v_normal_world);
+    vec3 to_eye = normalize(u_eye_world - v_world);
+    if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
+    vec3 rgb = albedo * u_ambient_rgb;
+    for (int i = 0; i < 2; ++i) {
+        float lambert = max(dot(n, u_light_dir[i]), 0.0);
+        rgb += u_light_rgb[i] * albedo * lambert;
+#if defined(SURFACE_CONTAINER)
+        vec3 h = normalize(u_light_dir[i] + to_eye);
+        rgb += u_light_rgb[i] * (lambert > 0.0 ? u_specular * pow(max(dot(n, h), 0.0), u_shininess) : 0.0);
+#endif
     }
+    o_depth_mm = uint(clamp(floor(-v_view.z * 1000.0 + 0.5), 0.0, 65535.0));
+#endif
     f_color = vec4(clamp(rgb, 0.0, 1.0), 1.0);
     f_distance = -v_view.z;
     o_rgb = f_color;
     o_labels = vec4(0.0, 0.0, 0.0, u_class / 255.0);
-    o_depth_mm = u_surface == 1 ? uint(clamp(floor(-v_view.z * 1000.0 + 0.5), 0.0, 65535.0)) : 0u;
+}
+"""
+OPAQUE_KINDS = ("container", "table", "backdrop")
+
+
+def opaque_fs(kind: str) -> str:
+    """The opaque fragment shader for surfaces of ``kind`` (one of :data:`OPAQUE_KINDS`)."""
+    if kind not in OPAQUE_KINDS:
+        raise ValueError(f"unknown opaque surface kind {kind!r}")
+    return _OPAQUE_FS.replace("{kind}", kind.upper())
+
+
+# The liquid with its own depth buffer: the nearest back face (the exit surface of a
+# refracted ray: view normal, camera-axis distance) wins. For an open mesh all faces are
+# drawn and front faces only mark coverage (w = -1) behind any back face; a closed mesh
+# is drawn with front faces culled (its back faces cover its silhouette) by
+# LIQUID_BACK_CLOSED_FS, which keeps early depth testing. The second output sets the
+# liquid's amodal mask (the attachment's colour mask passes only B).
+LIQUID_BACK_CLOSED_FS = """
+#version 330
+in vec3 v_view;
+in vec3 v_normal_view;
+layout(location = 0) out vec4 f_back;
+layout(location = 1) out vec4 o_amodal;
+void main() {
+    o_amodal = vec4(1.0);
+    f_back = vec4(normalize(v_normal_view), -v_view.z);
 }
 """
 
-# The liquid, all faces, with its own depth buffer: the nearest back face (the exit surface
-# of a refracted ray: view normal, camera-axis distance) wins; front faces only mark
-# coverage (w = -1) behind any back face. The second output sets the liquid's amodal
-# mask (the attachment's colour mask passes only B).
 LIQUID_BACK_FS = """
 #version 330
 const float BEHIND_EVERYTHING = 0.99999;
@@ -118,8 +144,9 @@ void main() {
 # the front and back surfaces (screen-space, the back surface read at the same pixel),
 # Schlick-Fresnel reflection of the equirectangular environment, Blinn-Phong highlights.
 # The liquid has no colour or opacity of its own.
-LIQUID_FRONT_FS = """
+_LIQUID_FRONT_FS = """
 #version 330
+{defines}
 const float PI = 3.14159265359;
 uniform sampler2D u_opaque_color;
 uniform sampler2D u_opaque_distance;
@@ -129,8 +156,7 @@ uniform mat4 u_proj;
 uniform mat3 u_view_to_world;
 uniform vec2 u_size;
 uniform float u_ior;
-uniform float u_reflectivity;  // Schlick F0; 0 switches reflection off
-uniform int u_highlights;
+uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
 uniform vec3 u_light_dir_view[2];
 uniform vec3 u_light_rgb[2];
 uniform float u_liquid_shininess;
@@ -159,9 +185,10 @@ void main() {
     float z_back = has_back ? min(back.w, z_opaque) : z_front;
 
     vec3 refracted;
-    if (u_ior == 1.0) {
-        refracted = texelFetch(u_opaque_color, px, 0).rgb;   // no bending at matched index
-    } else {
+#if !defined(REFRACTION)
+    refracted = texelFetch(u_opaque_color, px, 0).rgb;   // IOR 1: no bending at matched index
+#else
+    {
         vec3 t1 = refract(V, N, 1.0 / u_ior);
         vec3 nb = has_back ? normalize(back.xyz) : -N;     // outward normal at the exit
         if (dot(nb, t1) > 0.0) nb = -nb;
@@ -173,25 +200,37 @@ void main() {
         vec2 offset = to_pixel(p3) - to_pixel(v_view);
         refracted = texture(u_opaque_color, (gl_FragCoord.xy + offset) / u_size).rgb;
     }
+#endif
     vec3 rgb = refracted;
-    if (u_reflectivity > 0.0) {
+#if defined(REFLECTION)
+    {
         float cos_i = clamp(-dot(V, N), 0.0, 1.0);
         float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
         vec3 r = normalize(u_view_to_world * reflect(V, N));
         vec2 uv = vec2(atan(r.y, r.x) / (2.0 * PI) + 0.5, acos(clamp(r.z, -1.0, 1.0)) / PI);
         rgb = mix(rgb, textureLod(u_env, uv, 0.0).rgb, fresnel);
     }
-    if (u_highlights == 1) {
+#endif
+#if defined(HIGHLIGHTS)
+    {
         for (int i = 0; i < 2; ++i) {
             vec3 h = normalize(u_light_dir_view[i] - V);
             rgb += u_liquid_specular * u_light_rgb[i] * pow(max(dot(N, h), 0.0), u_liquid_shininess);
         }
     }
+#endif
     o_rgb = vec4(clamp(rgb, 0.0, 1.0), 1.0);
     o_labels = vec4(0.0, 0.0, 0.0, u_liquid_class / 255.0);
     o_depth_mm = uint(clamp(floor(z_front * 1000.0 + 0.5), 0.0, 65535.0));
 }
 """
+
+def liquid_front_fs(refraction: bool, reflection: bool, highlights: bool) -> str:
+    """The liquid shader with only the terms in use compiled in (llvmpipe would otherwise
+    evaluate every branch): refraction (IOR != 1), reflection (reflectivity > 0), highlights."""
+    flags = {"REFRACTION": refraction, "REFLECTION": reflection, "HIGHLIGHTS": highlights}
+    return _LIQUID_FRONT_FS.replace("{defines}", "\n".join(f"#define {k}" for k, on in flags.items() if on))
+
 
 # Amodal masks of the containers: depth test off, each drawn with a colour mask that
 # passes only its own channel of the labels.
