@@ -224,6 +224,12 @@ class Renderer:
         self.set_texture(f"container:{name}", texture)
         self.containers[name] = (gpu, int(visible_class), tiles)
 
+    def clear_containers(self) -> None:
+        """Forget every container (a new scene)."""
+        for gpu, _cls, _tiles in self.containers.values():
+            gpu.release()
+        self.containers = {}
+
     def set_backdrop_image(self, image: np.ndarray) -> None:
         """The current background-video frame, (H, W, 3) uint8."""
         self.set_texture("backdrop", image)
@@ -355,6 +361,7 @@ class Renderer:
         ``liquid`` is the world-frame liquid surface (None or empty: no liquid, a negative);
         the backdrop stands ``backdrop_distance_m`` in front of the camera."""
         self._check_camera(camera)
+        self._check_poses(poses)
         view, proj = camera.view(), self.projection(camera)
         has_liquid = liquid is not None and not liquid.empty
         if has_liquid:
@@ -375,6 +382,7 @@ class Renderer:
         """A plain one-pass colour render of the same scene (the liquid drawn as an opaque
         lit surface), read back as (H, W, 3) uint8: the baseline of ``bench/bench_render.py``."""
         self._check_camera(camera)
+        self._check_poses(poses)
         has_liquid = liquid is not None and not liquid.empty
         if has_liquid:
             self.liquid.upload(liquid)
@@ -382,6 +390,11 @@ class Renderer:
                           backdrop_distance_m, plain_liquid=has_liquid)
         rgb = np.frombuffer(self.plain_fbo.read(components=3, alignment=1), np.uint8)
         return rgb.reshape(self.height, self.width, 3)
+
+    def _check_poses(self, poses: dict[str, np.ndarray]) -> None:
+        missing = sorted(set(self.containers) - set(poses))
+        if missing:
+            raise ValueError(f"no pose for container(s) {missing}")
 
     def _check_camera(self, camera: Camera) -> None:
         if (camera.width, camera.height) != (self.width, self.height):

@@ -121,6 +121,7 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     target = scene.look_at_m()
     camera = Camera(width, height, variables.hfov_deg, orbit_pose(target, v.azimuth_deg, v.pitch_deg, v.distance_m))
     backdrop_m = scene.backdrop_distance_m(v.distance_m)
+    renderer.clear_containers()
     for name, mesh in scene.containers.items():
         spec = variables.pourer_texture if name == "pourer" else variables.target_texture
         renderer.set_container(name, mesh, assets.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES)

@@ -36,6 +36,7 @@ def scene(renderer):
 def test_sphere_label_matches_projected_disc(renderer):
     """A sphere of radius r at distance d on the optical axis covers the disc of radius
     f r / sqrt(d^2 - r^2) about the principal point, and its depth is d - r at the centre."""
+    renderer.clear_containers()
     r_m, d_m = 0.05, 0.5
     centre = np.array([0.0, 0.0, 0.3])
     camera = Camera(W, H, HFOV, look_at(centre + [0.0, -d_m, 0.0], centre))
@@ -142,3 +143,25 @@ def test_face_culling_of_closed_liquid_changes_nothing(scene):
     b = renderer.render(camera, poses, both_sides, LiquidShading(1.33, 0.2), 1.2)
     for x, y in ((a.rgb, b.rgb), (a.labels, b.labels), (a.depth_mm, b.depth_mm)):
         np.testing.assert_array_equal(x, y)
+
+
+def test_water_sphere_is_a_lens_that_inverts_the_background(renderer):
+    """Refraction at the front and back surfaces: a ball of water (focal length about
+    n R / (2 (n - 1)) = 2 R) in front of a far backdrop shows it mirrored; at IOR 1.0 it
+    shows it as it is."""
+    renderer.clear_containers()
+    centre = np.array([0.0, 0.0, 0.3])
+    camera = Camera(W, H, HFOV, look_at(centre + [0.0, -0.5, 0.0], centre))
+    left_red = np.zeros((60, 80, 3), np.uint8)
+    left_red[:, :40, 0] = 255
+    left_red[:, 40:, 2] = 255
+    renderer.set_backdrop_image(left_red)
+    ball = sphere(0.05, centre, 5)
+    k = camera.intrinsics()
+    row, left, right = round(k["cy"]), round(k["cx"] - 8), round(k["cx"] + 8)
+    straight = renderer.render(camera, {}, ball, LiquidShading(1.0, 0.0, highlights=False), 2.0)
+    water = renderer.render(camera, {}, ball, LiquidShading(1.33, 0.0, highlights=False), 2.0)
+    assert straight.labels[row, left, 3] == VISIBLE_LIQUID and straight.labels[row, right, 3] == VISIBLE_LIQUID
+    assert straight.rgb[row, left, 0] > 200 and straight.rgb[row, right, 2] > 200
+    assert water.rgb[row, left, 2] > 200 and water.rgb[row, left, 0] < 50  # mirrored
+    assert water.rgb[row, right, 0] > 200 and water.rgb[row, right, 2] < 50
