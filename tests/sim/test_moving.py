@@ -1,0 +1,152 @@
+"""Moving obstacles: a cup carried and tilted keeps its liquid; a paddle conserves mass."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pourgen.units import Units
+
+solver = pytest.importorskip("pourgen.sim.solver")
+trimesh = pytest.importorskip("trimesh")
+
+DOMAIN = (0.14, 0.07, 0.1)  # m
+CELLS = 28  # 5 mm cells
+WALL = 0.0125  # 2.5 cells: stays watertight on the lattice when tilted
+INNER = (0.03, 0.03, 0.035)  # cup cavity, m
+
+
+def _box(extents, centre):
+    return trimesh.creation.box(extents=extents,
+                                transform=trimesh.transformations.translation_matrix(centre))
+
+
+def _cup():
+    """An open-top box cup in its body frame: cavity centred on x = y = 0, floor at z = 0."""
+    ix, iy, iz = INNER
+    ox, oy = ix + 2 * WALL, iy + 2 * WALL
+    parts = [
+        _box((ox, oy, WALL), (0, 0, -WALL / 2)),  # floor
+        _box((WALL, oy, iz), (-(ix + WALL) / 2, 0, iz / 2)),
+        _box((WALL, oy, iz), ((ix + WALL) / 2, 0, iz / 2)),
+        _box((ix, WALL, iz), (0, -(iy + WALL) / 2, iz / 2)),
+        _box((ix, WALL, iz), (0, (iy + WALL) / 2, iz / 2)),
+    ]
+    return trimesh.util.concatenate(parts)
+
+
+def _pose(x, z, tilt_rad):
+    """Cup at (x, DOMAIN_y / 2, z), tilted about the y axis through its floor centre."""
+    rot = trimesh.transformations.rotation_matrix(tilt_rad, (0, 1, 0))
+    return trimesh.transformations.translation_matrix((x, DOMAIN[1] / 2, z)) @ rot
+
+
+def _cavity_mask(s, pose):
+    """Cells whose centre lies in the cup's cavity (below the rim) at ``pose``."""
+    nx, ny, nz = s.shape
+    dx = s.units.dx_m
+    g = np.stack(np.meshgrid(*[(np.arange(n) + 0.5) * dx for n in (nx, ny, nz)],
+                             indexing="ij"), axis=-1).reshape(-1, 3)
+    body = (g - pose[:3, 3]) @ pose[:3, :3]
+    ix, iy, iz = INNER
+    inside = ((np.abs(body[:, 0]) < ix / 2) & (np.abs(body[:, 1]) < iy / 2)
+              & (body[:, 2] > 0) & (body[:, 2] < iz))
+    return inside.reshape(nx, ny, nz)
+
+
+def _centroid(s):
+    """(3,) mass centroid of the liquid, world metres."""
+    m = s.mass_field().astype(np.float64)
+    out = []
+    for axis in range(3):
+        other = tuple(a for a in range(3) if a != axis)
+        c = (np.arange(s.shape[axis]) + 0.5) * s.units.dx_m
+        out.append((m.sum(axis=other) * c).sum() / m.sum())
+    return np.array(out)
+
+
+def test_carried_and_tilted_cup_keeps_its_liquid():
+    """The cup moves 2 cm sideways and tilts by 20 degrees in 0.25 s (under 0.2 cells a
+    step), liquid half-way up its cavity. Mass is exact up to float32 rounding (cells the
+    wall covers hand their mass to neighbours or hold it in the wall, never drop it):
+    1e-5 relative. At least 97 % of the liquid is in the cavity at the end (the tilt
+    leaves 5 mm of freeboard; a few per cent are wall-adjacent cells whose centres fall
+    just outside the ideal cavity), and its centroid moved with the cup: within a cell of
+    where the cup's motion carries it (re-levelling in the tilted cup shifts it ~1.6 mm)."""
+    units = Units.from_resolution(DOMAIN, CELLS, max_speed_m_s=0.5)
+    s = solver.FreeSurfaceLBM(units, arch="cpu")
+    x0, z0 = 0.05, 0.02
+    start = _pose(x0, z0, 0.0)
+    s.add_moving_obstacle("cup", _cup(), start)
+    fill = _cavity_mask(s, start) & (
+        (np.arange(s.shape[2]) + 0.5)[None, None, :] * units.dx_m < z0 + INNER[2] / 2)
+    s.add_liquid_mask(fill)
+    m0 = s.total_mass()
+    in0 = s.liquid_volume_in_mask(_cavity_mask(s, start))
+    assert in0 == pytest.approx(s.liquid_volume_m3(), rel=1e-6)
+    c0 = _centroid(s)
+    duration, shift, tilt = 0.25, 0.02, math.radians(20)
+    steps = units.steps_for(duration)
+    for n in range(1, steps + 1):
+        a = n / steps
+        s.step(1)
+        s.set_obstacle_pose("cup", _pose(x0 + shift * a, z0, tilt * a),
+                            linear_velocity_m_s=(shift / duration, 0, 0),
+                            angular_velocity_rad_s=(0, tilt / duration, 0),
+                            pivot_m=(x0 + shift * a, DOMAIN[1] / 2, z0))
+    for _ in range(steps // 2):  # let it settle in the tilted cup
+        s.step(1)
+    end = _pose(x0 + shift, z0, tilt)
+    assert abs(s.total_mass() - m0) / m0 < 1e-5
+    assert s.liquid_volume_in_mask(_cavity_mask(s, end)) > 0.97 * s.liquid_volume_m3()
+    carried = end[:3, :3] @ (start[:3, :3].T @ (c0 - start[:3, 3])) + end[:3, 3]
+    assert np.abs(_centroid(s) - carried).max() < units.dx_m
+    assert s.obstacle_mask("cup").sum() > 0
+
+
+def _paddle_scene():
+    units = Units.from_resolution((0.12, 0.03, 0.06), 24, max_speed_m_s=0.5)
+    s = solver.FreeSurfaceLBM(units, arch="cpu")
+    paddle = trimesh.creation.box(extents=(0.0125, 0.03 + 0.02, 0.05))
+    s.add_moving_obstacle("paddle", paddle, trimesh.transformations.translation_matrix(
+        (0.02, 0.015, 0.035)))
+    s.add_liquid_box((0, 0, 0), (0.12, 0.03, 0.03))
+    return s
+
+
+def _push(s, steps, speed=0.15):
+    for _ in range(steps):
+        s.step(1)
+        x = 0.02 + speed * s.time_s
+        # velocities derived from the previous pose and the steps since
+        s.set_obstacle_pose("paddle", trimesh.transformations.translation_matrix(
+            (x, 0.015, 0.035)))
+
+
+def test_paddle_through_still_water_conserves_mass():
+    """A paddle across the whole tank width is pushed 4 cm through the water at 0.15 m/s.
+    Every covered cell's mass goes to its liquid neighbours (or is held in the wall until
+    it can), so the total stays within 1e-5 relative (float32 rounding), and the water
+    piles up in front of the paddle."""
+    s = _paddle_scene()
+    m0 = s.total_mass()
+    steps = s.units.steps_for(0.04 / 0.15)
+    _push(s, steps)
+    assert abs(s.total_mass() - m0) / m0 < 1e-5
+    fill = s.fill_fraction()
+    height = fill.sum(axis=2).mean(axis=1) * s.units.dx_m  # (nx,) liquid height per column
+    px = int((0.02 + 0.04) / s.units.dx_m)
+    assert height[px + 2: px + 5].mean() > height[: px - 3].mean() + s.units.dx_m
+
+
+def test_moving_obstacle_resume_is_bit_identical():
+    a = _paddle_scene()
+    _push(a, 40)
+    saved = {k: np.copy(v) for k, v in a.state_dict().items()}
+    _push(a, 30)
+    b = _paddle_scene()
+    b.load_state_dict(saved)
+    _push(b, 30)
+    da, db = a.state_dict(), b.state_dict()
+    for key in da:
+        assert np.array_equal(da[key], db[key]), key
