@@ -139,12 +139,11 @@ class Renderer:
     """
 
     def __init__(self, width: int, height: int, ctx=None):
+        self.ctx = ctx = ctx or create_context()  # first: a one-line error without moderngl or EGL
         import moderngl
 
         self.mgl = moderngl
         self.width, self.height = int(width), int(height)
-        self.ctx = ctx or create_context()
-        ctx = self.ctx
         ctx.front_face = "cw"  # the y-flipped projection mirrors the winding
         size = (self.width, self.height)
 
