@@ -29,7 +29,7 @@ from pourgen.render.sequence import TEXTURE_TILES, FrameWriter  # noqa: E402
 from pourgen.render.synthetic import write_synthetic_simulation  # noqa: E402
 from pourgen.variants import VIEWPOINTS  # noqa: E402
 
-WIDTH, HEIGHT, FRAMES, REPEATS = 400, 300, 30, 4
+WIDTH, HEIGHT, FRAMES, REPEATS = 400, 300, 30, 8
 
 
 def main() -> None:
@@ -51,7 +51,6 @@ def main() -> None:
         renderer.set_texture("table", assets.table_texture())
         renderer.set_texture("environment", assets.lab_environment())
         shading = LiquidShading(1.33, 0.2)
-        n = FRAMES * REPEATS
 
         def full(k: int):
             renderer.set_backdrop_image(backdrops[k])
@@ -61,34 +60,39 @@ def main() -> None:
             renderer.set_backdrop_image(backdrops[k])
             return renderer.render_plain(camera, poses[k], liquids[k], backdrop_m)
 
-        cpu_ms: dict[str, float] = {}
-
-        def timed(step, finish=None) -> float:
-            """Wall seconds per frame; CPU ms per frame (all threads, llvmpipe's too) noted."""
-            for k in range(FRAMES):  # warm up: shader compilation, buffer growth
-                step(k)
-            start, cpu = time.perf_counter(), time.process_time()
-            for i in range(n):
-                step(i % FRAMES)
-            if finish is not None:
-                finish()
-            cpu_ms[step.__name__] = (time.process_time() - cpu) / n * 1e3
-            return (time.perf_counter() - start) / n
-
-        full_s = timed(full)
-        plain_s = timed(plain)
         writer = FrameWriter(Path(tmp) / "out")
 
         def full_png(k: int):
             writer.write(k, full(k))
 
-        png_s = timed(full_png, finish=writer.close)
+        steps = {"full": full, "plain": plain, "full_png": full_png}
+        wall: dict[str, list[float]] = {name: [] for name in steps}
+        cpu: dict[str, list[float]] = {name: [] for name in steps}
+        for step in steps.values():  # warm up: shader compilation, buffer growth
+            for k in range(FRAMES):
+                step(k)
+        writer.close()
+        # The machine may be shared: the modes take turns, one replay of the 30 frames each,
+        # and the best turn of each counts (the least disturbed by other work).
+        for _ in range(REPEATS):
+            for name, step in steps.items():
+                if name == "full_png":
+                    writer = FrameWriter(Path(tmp) / "out")
+                start, cpu_start = time.perf_counter(), time.process_time()
+                for k in range(FRAMES):
+                    step(k)
+                if name == "full_png":
+                    writer.close()
+                wall[name].append((time.perf_counter() - start) / FRAMES)
+                cpu[name].append((time.process_time() - cpu_start) / FRAMES * 1e3)
+        full_s, plain_s, png_s = (min(wall[name]) for name in ("full", "plain", "full_png"))
+        cpu_ms = {name: min(values) for name, values in cpu.items()}
         triangles = int(np.mean([len(m.faces) for m in liquids]))
         gl = renderer.ctx.info.get("GL_RENDERER", "?")
         renderer.release()
     load = os.getloadavg()[0]
-    print(f"{gl}, {WIDTH}x{HEIGHT}, liquid ~{triangles} triangles, {n} frames each, "
-          f"{os.cpu_count()} cores, load average {load:.1f}")
+    print(f"{gl}, {WIDTH}x{HEIGHT}, liquid ~{triangles} triangles, best of {REPEATS} turns of {FRAMES} "
+          f"frames per mode, {os.cpu_count()} cores, load average {load:.1f}")
     for label, name, seconds in (("full set (rgb+labels+depth, read back)", "full", full_s),
                                  ("full set + 3 PNG writes", "full_png", png_s),
                                  ("plain one-pass colour render", "plain", plain_s)):
