@@ -38,7 +38,11 @@ class Camera:
         centres at integer coordinates, so the image centre is ((W-1)/2, (H-1)/2))."""
         f = self.fx
         cx, cy = (self.width - 1) / 2.0, (self.height - 1) / 2.0
-        return {"fx": f, "fy": f, "cx": cx, "cy": cy, "K": [[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]]}
+        return {"fx": f, "fy": f, "cx": cx, "cy": cy, "K": [[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]],
+                "hfov_deg": self.hfov_deg,
+                "convention": "OpenCV pixels: x right, y down, pixel centres at integer coordinates; K maps "
+                              "camera coordinates x right, y down, z forward, i.e. the OpenGL camera frame "
+                              "of camera_poses times diag(1, -1, -1)"}
 
     def view(self) -> np.ndarray:
         """(4, 4) world -> camera transform."""

@@ -165,3 +165,16 @@ def test_water_sphere_is_a_lens_that_inverts_the_background(renderer):
     assert straight.rgb[row, left, 0] > 200 and straight.rgb[row, right, 2] > 200
     assert water.rgb[row, left, 2] > 200 and water.rgb[row, left, 0] < 50  # mirrored
     assert water.rgb[row, right, 0] > 200 and water.rgb[row, right, 2] < 50
+
+
+def test_intrinsics_and_pose_project_world_points_onto_their_pixels(renderer):
+    """K and the camera pose written to meta.json put a world point where it is drawn."""
+    renderer.clear_containers()
+    camera = Camera(W, H, HFOV, look_at(np.array([0.3, -0.4, 0.35]), np.array([0.0, 0.0, 0.05])))
+    k = np.array(camera.intrinsics()["K"])
+    for point in ([0.05, 0.02, 0.1], [-0.06, -0.03, 0.02], [0.0, 0.08, 0.15]):
+        out = renderer.render(camera, {}, sphere(0.006, point, 3), LiquidShading(1.33, 0.0), 2.0)
+        gl = camera.view() @ np.array([*point, 1.0])
+        u, v, w = k @ (np.diag([1.0, -1.0, -1.0]) @ gl[:3])
+        vv, uu = np.nonzero(out.labels[..., 2])
+        assert abs(uu.mean() - u / w) < 0.5 and abs(vv.mean() - v / w) < 0.5
