@@ -185,6 +185,7 @@ class Renderer:
         self.backdrop = _GpuMesh(ctx, self.progs)
         self.backdrop.upload(_quad(1.0, 1.0))
         self.textures: dict[str, object] = {}
+        self._mipmapped: dict[str, np.ndarray] = {}
         self.set_texture("table", np.full((2, 2, 3), 160, np.uint8))
         self.set_texture("environment", np.full((2, 4, 3), 128, np.uint8))
         self.set_texture("backdrop", np.zeros((2, 2, 3), np.uint8))
@@ -198,6 +199,8 @@ class Renderer:
         are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
         image = np.ascontiguousarray(np.asarray(image)[..., :3], dtype=np.uint8)
         h, w = image.shape[:2]
+        if key == "table" and key in self._mipmapped and np.array_equal(self._mipmapped[key], image):
+            return  # mip-map generation is slow on llvmpipe: keep the one already built
         tex = self.textures.get(key)
         if tex is None or tex.size != (w, h):
             if tex is not None:
@@ -207,6 +210,7 @@ class Renderer:
             self.textures[key] = tex
         tex.write(image.tobytes())
         if key == "table":
+            self._mipmapped[key] = image.copy()
             tex.build_mipmaps()
             tex.filter = (self.mgl.LINEAR_MIPMAP_NEAREST, self.mgl.LINEAR)
         else:

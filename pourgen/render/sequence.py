@@ -82,13 +82,10 @@ class FrameWriter:
 
 def preview_frame(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """rgb beside the labels drawn for people: amodal masks as colours (R pourer, G target,
-    B liquid), dimmed where the object is hidden. (H, 2W, 3) uint8."""
-    masks = labels[..., :3].astype(np.float32)
-    visible = labels[..., 3]
-    shown = np.zeros_like(masks)
-    for channel in range(3):
-        shown[..., channel] = np.where(visible == channel + 1, masks[..., channel], 0.4 * masks[..., channel])
-    return np.hstack([rgb, shown.astype(np.uint8)])
+    B liquid), dimmed to 40 % where the object is hidden. (H, 2W, 3) uint8."""
+    masks = labels[..., :3]
+    on_top = labels[..., 3:4] == np.arange(1, 4, dtype=np.uint8)  # (H, W, 3): channel c visible
+    return np.hstack([rgb, np.where(on_top, masks, masks // 5 * 2)])
 
 
 class _Preview:
@@ -98,7 +95,8 @@ class _Preview:
         import imageio.v2 as imageio
 
         self.writer = imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1,
-                                         ffmpeg_log_level="error", quality=7)
+                                         ffmpeg_log_level="error", quality=7,
+                                         output_params=["-preset", "veryfast"])  # keeps up with rendering
 
     def add(self, frame: np.ndarray) -> None:
         h, w = frame.shape[:2]
