@@ -129,16 +129,26 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights)
 
     sim_frames = list(range(0, scene.frames, frame_stride))
+
+    def inputs(sim_frame: int):
+        """The backdrop image and liquid mesh of a frame (read ahead on a thread)."""
+        return video.frame(sim_frame), None if variables.negative else scene.liquid(sim_frame)
+
     preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
     writer = FrameWriter(out_dir)
+    reader = ThreadPoolExecutor(max_workers=1)
     try:
+        ahead = reader.submit(inputs, sim_frames[0]) if sim_frames else None
         for k, sim_frame in enumerate(tqdm(sim_frames, desc=desc, unit="frame", disable=not progress, leave=False)):
-            renderer.set_backdrop_image(video.frame(sim_frame))
-            liquid = None if variables.negative else scene.liquid(sim_frame)
+            backdrop, liquid = ahead.result()
+            if k + 1 < len(sim_frames):
+                ahead = reader.submit(inputs, sim_frames[k + 1])
+            renderer.set_backdrop_image(backdrop)
             images = renderer.render(camera, scene.frame_poses(sim_frame), liquid, shading, backdrop_m)
             writer.write(k, images)
             preview.add(preview_frame(images.rgb, images.labels))
     finally:
+        reader.shutdown(wait=True, cancel_futures=True)
         preview.close()
         writer.close()
     return {
