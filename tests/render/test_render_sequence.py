@@ -137,3 +137,30 @@ def test_negative_sequence_equals_matched_index_sequence_without_highlights(sim_
         labels = cv2.imread(str(pos / "labels" / f.name), cv2.IMREAD_UNCHANGED)
         liquid_seen |= bool((labels[..., 3] == VISIBLE_LIQUID).any())
     assert liquid_seen
+
+
+def test_user_texture_environment_and_video_by_path(sim_dir, tmp_path):
+    import imageio.v2 as imageio
+
+    texture = tmp_path / "logo.png"
+    cv2.imwrite(str(texture), np.full((600, 400, 3), (20, 200, 40), np.uint8))  # large: area-filtered
+    env = tmp_path / "env.png"
+    cv2.imwrite(str(env), np.full((32, 64, 3), 250, np.uint8))
+    video = tmp_path / "bg.mp4"
+    with imageio.get_writer(video, fps=30, codec="libx264", macro_block_size=1, ffmpeg_log_level="error") as w:
+        for k in range(4):
+            w.append_data(np.full((48, 64, 3), 60 * k, np.uint8))
+    (path,) = _render(sim_dir, tmp_path / "out", n=1, seed=0, overrides={
+        "pourer_texture": str(texture), "environment": str(env), "background_video": str(video),
+        "viewpoint": 2, "negative": False})
+    variables = json.loads((path / "meta.json").read_text())["variables"]
+    assert variables["pourer_texture"] == str(texture.resolve())
+    assert variables["background_video"] == str(video.resolve()) and variables["environment"] == str(env.resolve())
+    rgb = cv2.imread(str(path / "rgb" / "00000.png"))
+    labels = cv2.imread(str(path / "labels" / "00000.png"), cv2.IMREAD_UNCHANGED)
+    pourer = rgb[labels[..., 3] == 1].astype(int)  # lit green: G well above R and B
+    assert len(pourer) > 10 and (pourer[:, 1] > pourer[:, 0] + 40).mean() > 0.8
+    backdrop = rgb[(labels[..., 3] == 0) & (cv2.imread(str(path / "depth" / "00000.png"), -1) == 0)]
+    assert backdrop.max() < 30  # the video's first frame is black
+    with pytest.raises(UserError):
+        _render(sim_dir, tmp_path / "out", n=1, seed=0, overrides={"background_video": str(tmp_path / "no.mp4")})
