@@ -38,6 +38,7 @@ import numpy as np
 
 from pourgen import __version__
 from pourgen.errors import UserError
+from pourgen.geometry.cavity import solid_voxels
 from pourgen.records import (
     frame_name,
     is_complete,
@@ -67,12 +68,14 @@ class Preset:
     cells_across_cup: cells spanning the cup's 64 mm inside (sets dx for every variant).
     lattice_speed_limit: lattice speed given to the free-fall speed from the lip.
     surface_upsample: marching-cubes samples per cell (2 on coarse grids, see surface.py).
+    smagorinsky: the LES constant C_s given to the solver.
     """
 
     name: str
     cells_across_cup: float
     lattice_speed_limit: float
     surface_upsample: int
+    smagorinsky: float = 0.02
 
     @property
     def dx_m(self) -> float:
@@ -128,20 +131,19 @@ class _Run:
 
     def __init__(self, scene: PourScene, preset: Preset, fps: int, arch: str):
         from pourgen.sim.solver import FreeSurfaceLBM
-        from pourgen.sim.voxelize import body_grid, occupancy_at_pose
 
         self.scene, self.preset, self.fps = scene, preset, fps
         self.units, self.steps_per_frame = frame_units(scene, preset, fps)
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
-        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=arch)
+        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=arch, smagorinsky=preset.smagorinsky)
         s.add_static_obstacle(scene.target.mesh, scene.target_pose)
         s.add_moving_obstacle("pourer", scene.pourer.mesh, scene.pourer_pose(0.0))
-        # the same voxelisation as the solver's, to fill only free cavity cells
-        solid = np.zeros(scene.shape, dtype=bool)
-        for mesh, pose in ((scene.target.mesh, scene.target_pose),
-                           (scene.pourer.mesh, scene.pourer_pose(0.0))):
-            solid |= occupancy_at_pose(body_grid(mesh, dx / 3.0), pose, scene.shape, lo, dx)
+        # the upright pourer's walls at the cell centres, to fill only free cavity cells (the
+        # solver's own voxelisation may take a few more wall cells; it drops liquid there)
+        upright = scene.pourer.mesh.copy()
+        upright.apply_transform(scene.pourer_pose(0.0))
+        solid = solid_voxels(upright, lo, dx, scene.shape)
         liquid, self.fill_level_z_m = scene.initial_liquid(solid)
         s.add_liquid_mask(liquid)
         self.solver = s
@@ -229,7 +231,7 @@ def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
 def simulate_variant(
     variant_id: str,
     out_dir: Path,
-    preset: str = "quick",
+    preset: str | Preset = "quick",
     duration_s: float | None = None,
     arch: str = "auto",
     checkpoint_every: int = 30,
@@ -241,7 +243,7 @@ def simulate_variant(
     """Simulate a variant into ``out_dir/<sim_id>/`` and return that folder.
 
     variant_id: e.g. "cup-bowl-f60-slow" (see ``pourgen variants``).
-    preset: "test" | "quick" | "paper" (:data:`PRESETS`). duration_s: simulated seconds
+    preset: "test" | "quick" | "paper" (:data:`PRESETS`) or a :class:`Preset`. duration_s: simulated seconds
     (default 15, the authors' length); frames = round(duration_s * fps), frame k at k / fps.
     arch: taichi backend ("auto", "cpu", "cuda", "vulkan"). checkpoint_every: frames
     between checkpoints (0: none). pourer, target: a mesh file (or built-in name) to use
@@ -253,7 +255,7 @@ def simulate_variant(
     from pourgen.sim.solver import SimulationBlowUp
 
     variant = get_variant(variant_id)
-    spec = get_preset(preset)
+    spec = preset if isinstance(preset, Preset) else get_preset(preset)
     duration_s = FULL_DURATION_S if duration_s is None else float(duration_s)
     if not duration_s > 0:
         raise UserError(f"duration must be > 0 s, got {duration_s}")
@@ -269,7 +271,7 @@ def simulate_variant(
     if is_complete(record_dir):
         return record_dir
 
-    scene = build_scene(variant, get_preset(preset).dx_m, pourer=pourer_c, target=target_c)
+    scene = build_scene(variant, spec.dx_m, pourer=pourer_c, target=target_c)
     run = _Run(scene, spec, fps, arch)
     variant_meta = dict(variant.as_dict(), pourer=pourer_c.kind, target=target_c.kind,
                         pourer_source=str(pourer or variant.pourer), target_source=str(target or variant.target))

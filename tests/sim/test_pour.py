@@ -1,0 +1,164 @@
+"""simulate_variant: SimulationRecords on disk, every variant runs, resume is byte-identical."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from pourgen.errors import UserError
+from pourgen.records import SimulationRecord
+from pourgen.sim import pour
+from pourgen.sim.pour import CHECKPOINT_DIR, CHECKPOINT_NAME, Preset, simulate_variant
+from pourgen.variants import VARIANTS
+
+# a grid coarser than any preset (12.8 mm cells), for runs that only check plumbing
+TINY = Preset("tiny", cells_across_cup=5, lattice_speed_limit=0.1, surface_upsample=1)
+
+
+def _volumes(path):
+    with open(path / "volumes.csv", newline="") as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def test_record_layout_matches_the_contract(tmp_path):
+    path = simulate_variant("mug-dog-dish-f90-fast", tmp_path, preset=TINY, duration_s=0.1,
+                            arch="cpu", progress=False)
+    assert path == tmp_path / "mug-dog-dish-f90-fast"
+    rec = SimulationRecord.open(path)
+    meta = rec.meta
+    assert rec.frames == 3 and meta["fps"] == 30 and meta["duration_s"] == pytest.approx(0.1)
+    for key in ("variant", "preset", "resolution", "units", "dt_s", "pourer_inner_radius_m",
+                "pourer_inner_height_m", "pourer_fill_height_m", "wall_time_s", "mass_drift",
+                "containers", "version", "seed", "sim_id"):
+        assert key in meta, key
+    assert meta["variant"]["trajectory"] == "fast" and meta["variant"]["fill"] == 0.9
+    assert meta["resolution"] == meta["units"]["shape"]
+    assert meta["steps_per_frame"] * meta["dt_s"] == pytest.approx(1 / 30)
+    poses = rec.poses()
+    assert set(poses) == {"pourer", "target"} and len(poses["pourer"]) == 3
+    assert np.allclose(poses["target"][2], np.eye(4))
+    for name in ("pourer", "target"):
+        m = trimesh.load(rec.container_path(name))
+        assert m.is_watertight
+    # frame 0 holds all the liquid in the pourer, as a closed surface inside its cavity
+    liquid = trimesh.load(rec.liquid_path(0))
+    assert liquid.is_watertight and liquid.volume > 0
+    vols = rec.volumes()
+    assert [r["frame"] for r in vols] == [0, 1, 2]
+    v0 = meta["initial_volume_m3"]
+    assert vols[0]["pourer_m3"] == pytest.approx(v0, rel=1e-6)
+    for row in vols:
+        total = row["pourer_m3"] + row["target_m3"] + row["flight_m3"] + row["spilled_m3"]
+        assert total == pytest.approx(v0, rel=1e-4)
+    assert not (path / CHECKPOINT_DIR).exists()
+
+
+@pytest.mark.slow
+def test_every_variant_runs_without_breaking_the_solver(tmp_path):
+    """All 81 variants, two frames each on the tiny grid: no blow-up, liquid conserved."""
+    for v in VARIANTS:
+        path = simulate_variant(v.id, tmp_path, preset=TINY, duration_s=2 / 30, arch="cpu",
+                                progress=False)
+        meta = json.loads((path / "meta.json").read_text())
+        assert meta["frames"] == 2
+        assert abs(meta["mass_drift"]) < 1e-4, v.id
+        rows = _volumes(path)
+        assert all(np.isfinite(list(r.values())).all() for r in rows)
+        assert rows[0]["pourer_m3"] == pytest.approx(meta["initial_volume_m3"], rel=1e-6), v.id
+        assert meta["initial_volume_m3"] > 0.5 * v.fill * meta["pourer_inner_volume_m3"], v.id
+
+
+def test_complete_record_is_skipped(tmp_path):
+    path = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
+                            arch="cpu", progress=False)
+    stamp = (path / "meta.json").stat().st_mtime_ns
+    again = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
+                             arch="cpu", progress=False)
+    assert again == path and (path / "meta.json").stat().st_mtime_ns == stamp
+
+
+def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
+    kwargs = dict(preset=TINY, duration_s=0.5, arch="cpu", checkpoint_every=5, progress=False)
+    whole = simulate_variant("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
+
+    advance = pour._Run.advance_frame
+
+    def crash_at_12(self, frame):
+        if frame == 12:
+            raise KeyboardInterrupt("simulated interruption")
+        advance(self, frame)
+
+    monkeypatch.setattr(pour._Run, "advance_frame", crash_at_12)
+    with pytest.raises(KeyboardInterrupt):
+        simulate_variant("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
+    broken = tmp_path / "b" / "cup-bowl-f90-fast"
+    assert not (broken / "meta.json").exists()
+    with np.load(broken / CHECKPOINT_DIR / CHECKPOINT_NAME) as z:
+        assert int(z["frame"]) == 10
+    monkeypatch.setattr(pour._Run, "advance_frame", advance)
+    resumed = simulate_variant("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
+    assert not (resumed / CHECKPOINT_DIR).exists()
+
+    files_a = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
+    files_b = sorted(p.relative_to(resumed) for p in resumed.rglob("*") if p.is_file())
+    assert files_a == files_b and len(files_a) == 15 + 5
+    for rel in files_a:
+        a, b = (whole / rel).read_bytes(), (resumed / rel).read_bytes()
+        if rel.name == "meta.json":  # the wall time differs, nothing else
+            ma, mb = json.loads(a), json.loads(b)
+            ma.pop("wall_time_s"), mb.pop("wall_time_s")
+            assert ma == mb
+        else:
+            assert a == b, rel
+
+
+def test_stale_checkpoint_from_other_settings_restarts(tmp_path):
+    kwargs = dict(preset=TINY, arch="cpu", checkpoint_every=2, progress=False)
+    rec = tmp_path / "cup-bowl-f60-slow"
+    (rec / CHECKPOINT_DIR).mkdir(parents=True)
+    (rec / CHECKPOINT_DIR / CHECKPOINT_NAME).write_bytes(b"not a checkpoint")
+    path = simulate_variant("cup-bowl-f60-slow", tmp_path, duration_s=2 / 30, **kwargs)
+    assert SimulationRecord.open(path).frames == 2
+
+
+def test_bad_settings_are_user_errors(tmp_path):
+    with pytest.raises(UserError, match="preset"):
+        simulate_variant("cup-bowl-f60-slow", tmp_path, preset="huge")
+    with pytest.raises(UserError, match="duration"):
+        simulate_variant("cup-bowl-f60-slow", tmp_path, duration_s=0.0)
+    with pytest.raises(UserError):
+        simulate_variant("cup-vase-f60-slow", tmp_path)
+
+
+@pytest.mark.slow
+def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
+    """The 60 %-full cup, slow pour, first 6.5 s on the test grid.
+
+    It must start to spill when the tilt reaches the analytic spill tilt of a cylinder of
+    its inner radius and height filled to its fill height (within SPILL_TOL_DEG: a cell
+    of the grid moves the lip by 5 mm, about 4 degrees here), keep pourer + target +
+    flight + spilled equal to the initial volume (1e-4: float32 mass sums), and end with
+    liquid in the bowl.
+    """
+    from pourgen.geometry.spill import spill_tilt_deg
+
+    spill_tol_deg = 6.0
+    path = simulate_variant("cup-bowl-f60-slow", tmp_path, preset="test", duration_s=6.5,
+                            arch="cpu", checkpoint_every=0, progress=False)
+    meta = json.loads((path / "meta.json").read_text())
+    rows = _volumes(path)
+    v0 = meta["initial_volume_m3"]
+    for row in rows:
+        total = row["pourer_m3"] + row["target_m3"] + row["flight_m3"] + row["spilled_m3"]
+        assert total == pytest.approx(v0, rel=1e-4), row
+    analytic = spill_tilt_deg(meta["pourer_inner_radius_m"], meta["pourer_inner_height_m"],
+                              meta["pourer_fill_height_m"])
+    left = [r for r in rows if v0 - r["pourer_m3"] > 0.005 * v0]
+    assert left, "nothing left the cup"
+    onset_tilt = 9.0 * left[0]["t_s"]  # the slow pour tilts at 9 deg/s
+    assert abs(onset_tilt - analytic) < spill_tol_deg, (onset_tilt, analytic)
+    assert rows[-1]["target_m3"] > 0.05 * v0
