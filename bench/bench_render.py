@@ -67,7 +67,8 @@ def main() -> None:
 
         steps = {"full": full, "plain": plain, "full_png": full_png}
         wall: dict[str, list[float]] = {name: [] for name in steps}
-        cpu: dict[str, list[float]] = {name: [] for name in steps}
+        cpu: dict[str, list[float]] = {name: [] for name in steps}  # all threads, llvmpipe's too
+        main: dict[str, list[float]] = {name: [] for name in steps}  # this thread: Python, GL front end
         for step in steps.values():  # warm up: shader compilation, buffer growth
             for k in range(FRAMES):
                 step(k)
@@ -78,15 +79,17 @@ def main() -> None:
             for name, step in steps.items():
                 if name == "full_png":
                     writer = FrameWriter(Path(tmp) / "out")
-                start, cpu_start = time.perf_counter(), time.process_time()
+                start, cpu_start, main_start = time.perf_counter(), time.process_time(), time.thread_time()
                 for k in range(FRAMES):
                     step(k)
                 if name == "full_png":
                     writer.close()
                 wall[name].append((time.perf_counter() - start) / FRAMES)
                 cpu[name].append((time.process_time() - cpu_start) / FRAMES * 1e3)
+                main[name].append((time.thread_time() - main_start) / FRAMES * 1e3)
         full_s, plain_s, png_s = (min(wall[name]) for name in ("full", "plain", "full_png"))
         cpu_ms = {name: min(values) for name, values in cpu.items()}
+        main_ms = {name: min(values) for name, values in main.items()}
         triangles = int(np.mean([len(m.faces) for m in liquids]))
         gl = renderer.ctx.info.get("GL_RENDERER", "?")
         renderer.release()
@@ -96,7 +99,8 @@ def main() -> None:
     for label, name, seconds in (("full set (rgb+labels+depth, read back)", "full", full_s),
                                  ("full set + 3 PNG writes", "full_png", png_s),
                                  ("plain one-pass colour render", "plain", plain_s)):
-        print(f"{label:40s} {1 / seconds:6.1f} fps  {seconds * 1e3:6.2f} ms wall  {cpu_ms[name]:6.2f} ms CPU")
+        print(f"{label:40s} {1 / seconds:6.1f} fps  {seconds * 1e3:6.2f} ms wall  {cpu_ms[name]:6.2f} ms CPU "
+              f"({main_ms[name]:.2f} on the main thread)")
     print(f"full / plain frame time: {full_s / plain_s:.2f}")
     where = (f"{WIDTH}x{HEIGHT}, {gl}, liquid ~{triangles} triangles, load average {load:.1f} on "
              f"{os.cpu_count()} cores, {cpu_ms['full']:.1f} ms CPU per frame")
