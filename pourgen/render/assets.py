@@ -210,8 +210,6 @@ class ProceduralVideo:
                 "size": rng.uniform(10, 28),
             })
 
-    fps = VIDEO_FPS
-
     def frame(self, k: int) -> np.ndarray:
         """Frame ``k`` (any k >= 0), (192, 256, 3) uint8."""
         w, h = VIDEO_SIZE
