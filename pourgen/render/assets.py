@@ -237,7 +237,8 @@ class ProceduralVideo:
 
 
 class FileVideo:
-    """A user's background video (any format imageio-ffmpeg reads), looped."""
+    """A user's background video (any format imageio-ffmpeg reads), looped; frame k is
+    taken as the video's k-th frame (played at VIDEO_FPS)."""
 
     def __init__(self, path: str | Path, max_frames: int = 900):
         import imageio.v3 as iio

@@ -132,7 +132,8 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
 
     def inputs(sim_frame: int):
         """The backdrop image and liquid mesh of a frame (read ahead on a thread)."""
-        return video.frame(sim_frame), None if variables.negative else scene.liquid(sim_frame)
+        video_frame = round(sim_frame * assets.VIDEO_FPS / scene.fps)  # the video runs in real time
+        return video.frame(video_frame), None if variables.negative else scene.liquid(sim_frame)
 
     preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
     writer = FrameWriter(out_dir)
