@@ -30,6 +30,9 @@ KAPPA = 1e-3
 LONELY_FILL = 0.1
 #: a fluid/interface density outside this range (or NaN) is a blow-up.
 RHO_MIN, RHO_MAX = 0.2, 5.0
+#: lattice speed cap: faster cells are slowed to it (only runaway cells reach it; the
+#: speed scale of the Units maps to 0.1).
+SPEED_LIMIT = 0.25
 #: a fluid cell keeps a mass-density difference below this (float32 rounding noise).
 ROUNDING_EXCESS = 1e-6
 
@@ -115,7 +118,9 @@ def interior(flag: ti.template()):
 
 @ti.func
 def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
-    """TRT collision (magic parameter 1/4), Smagorinsky eddy viscosity, Guo gravity.
+    """TRT collision (magic parameter 1/4, which stabilises tau -> 1/2 and puts
+    bounce-back walls halfway for Poiseuille flow to second order), Smagorinsky eddy
+    viscosity, Guo gravity.
 
     ``les_c`` is 18 C_s^2; tau = (tau0 + sqrt(tau0^2 + 18 C_s^2 |Pi_neq| sqrt2 / rho)) / 2
     from the non-equilibrium momentum flux Pi_neq (Hou et al. 1996).
@@ -148,7 +153,8 @@ def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
                             + 2.0 * (pxy * pxy + pxz * pxz + pyz * pyz)))
         tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn / rho))
     w_p = 1.0 / tau
-    w_m = 1.0 / (0.25 / (tau - 0.5) + 0.5)
+    # magic parameter (1/w_p - 1/2)(1/w_m - 1/2) = 1/4  <=>  w_m = 2 - w_p
+    w_m = 2.0 - w_p
     # Guo source for the force density F = (0, 0, -rho g), split into the symmetric and
     # antisymmetric parts that relax with w_p and w_m
     fz = -rho * g
@@ -195,6 +201,7 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F
                 fin[0] = fo[0]
                 gas_mask = 0
                 has_fluid = False
+                has_liquid = False
                 dm = 0.0
                 phi_self = phi[i, j, k]
                 is_interface = (fl & L.INTERFACE) != 0
@@ -216,6 +223,7 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F
                         v = f[src, a, b, c][q]
                         fin[q] = v
                         if ti.static(free_surface):
+                            has_liquid = True
                             if fs & L.FLUID:
                                 has_fluid = True
                                 dm += v - fo[p]
@@ -236,6 +244,13 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F
                 u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
                 if not (rho > RHO_MIN and rho < RHO_MAX):
                     bad[0] = 1
+                uu = u.dot(u)
+                if uu > SPEED_LIMIT * SPEED_LIMIT:
+                    # runaway cell (a stranded droplet under gravity): move its
+                    # equilibrium part to the capped velocity, keep the rest
+                    u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
+                    fin += feq(rho, u_cap) - feq(rho, u)
+                    u = u_cap
                 f[dst, i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
                 rho_out[i, j, k] = rho
                 if ti.static(free_surface):
@@ -249,7 +264,11 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F
                     if is_interface:
                         if m > (1.0 + KAPPA) * rho or gas_mask == 0:
                             flag[i, j, k] = ti.u8(L.IF)
-                        elif m < -KAPPA * rho or (not has_fluid and m < LONELY_FILL * rho):
+                        elif m < -KAPPA * rho or (not has_fluid and m < LONELY_FILL * rho) or (
+                                not has_liquid):
+                            # emptied, lonely, or a stranded droplet (no liquid neighbour:
+                            # it could never move); its mass stays in the gas cell, counted,
+                            # until liquid passes by and takes it in
                             flag[i, j, k] = ti.u8(L.IG)
 
 

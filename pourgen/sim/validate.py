@@ -99,7 +99,7 @@ def _column_height(fill: np.ndarray, dx: float) -> np.ndarray:
 def _still_water(out: Path, size: str, arch: str):
     from pourgen.units import Units
 
-    n, duration = (24, 0.5) if size == "small" else (64, 2.0)
+    n, duration = (24, 0.5) if size == "small" else (48, 2.0)
     box = (0.1, 0.05, 0.1)
     depth = 0.05
     units = Units.from_resolution(box, n, max_speed_m_s=0.5)
@@ -145,7 +145,7 @@ def _still_water(out: Path, size: str, arch: str):
 def _sloshing(out: Path, size: str, arch: str):
     from pourgen.units import Units
 
-    n, duration = (32, 1.0) if size == "small" else (96, 1.5)
+    n, duration = (32, 1.0) if size == "small" else (64, 1.5)
     length, width, height = 0.1, 0.1 / 8, 0.1
     depth, amp = 0.05, 0.005
     g = 9.81
