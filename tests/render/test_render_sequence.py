@@ -67,7 +67,10 @@ def test_record_layout_and_meta(sim_dir, tmp_path):
     median_m = np.median(depth[on_objects]) / 1000.0
     assert abs(median_m - meta["variables"]["distance_m"]) < 0.15
     assert (labels[..., 3] == VISIBLE_LIQUID).any()  # the last frame has liquid in the bowl
-    assert (path / "preview.mp4").stat().st_size > 1000
+    import imageio.v3 as iio
+
+    preview = iio.imread(path / "preview.mp4", index=None)  # rgb beside labels, every frame
+    assert preview.shape == (FRAMES, H, 2 * W, 3)
 
 
 def test_same_seed_gives_byte_identical_pngs_and_skips_complete(sim_dir, tmp_path):
