@@ -53,6 +53,7 @@ class Dist:
     rank: int
     world: int
     device: torch.device
+    owns_group: bool = False  # this call started the process group and ends it
 
     @property
     def main(self) -> bool:
@@ -65,13 +66,14 @@ def _setup_dist(cfg: TrainConfig) -> Dist:
     if cfg.device == "cuda" and not torch.cuda.is_available():
         raise UserError("device = cuda but no CUDA device is available (use device = auto or cpu)")
     if world > 1:
-        if not dist.is_initialized():
+        owns = not dist.is_initialized()
+        if owns:
             dist.init_process_group("nccl" if want_cuda else "gloo")
         local = int(os.environ.get("LOCAL_RANK", "0"))
         device = torch.device(f"cuda:{local}") if want_cuda else torch.device("cpu")
         if want_cuda:
             torch.cuda.set_device(device)
-        return Dist(dist.get_rank(), world, device)
+        return Dist(dist.get_rank(), world, device, owns)
     return Dist(0, 1, torch.device("cuda") if want_cuda else torch.device("cpu"))
 
 
@@ -187,6 +189,13 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     where = _setup_dist(cfg)
     seqs = read_sequences(dataset_dir)
     train_seqs, test_seqs = split_sequences(seqs, cfg.data.test_fraction, cfg.data.split_by, cfg.seed)
+    if ckpt is not None:  # a resumed run keeps its split, even if the dataset has grown
+        by_id = {s.render_id: s for s in seqs}
+        lost = [i for i in ckpt["split"]["train"] + ckpt["split"]["test"] if i not in by_id]
+        if lost:
+            raise UserError(f"cannot resume: sequence {lost[0]} of the run's split is not in {dataset_dir}")
+        train_seqs = [by_id[i] for i in ckpt["split"]["train"]]
+        test_seqs = [by_id[i] for i in ckpt["split"]["test"]]
     size = tuple(cfg.data.size)
     kind = MODELS[name].kind
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -284,7 +293,9 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         writer.close()
     checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True)
     if where.world > 1:
-        dist.barrier()
+        dist.barrier()  # the others wait until rank 0 has written
+        if where.owns_group:
+            dist.destroy_process_group()
     return out_dir / "final.pt"
 
 
