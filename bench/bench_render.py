@@ -111,6 +111,10 @@ def main() -> None:
                                        f"({1 / plain_s:.0f} fps)"),
         "render_full_with_png_fps": (1 / png_s, "fps", "the full set plus writing its 3 PNGs per frame "
                                      "(2 writer threads, as render_simulation)"),
+        "render_full_cpu_ms": (cpu_ms["full"], "ms CPU per frame",
+                               "CPU time of all the process's threads (llvmpipe's too) per full-set frame; "
+                               "it never waits on anything else, so alone on the machine a frame takes at "
+                               f"most this long (main thread {main_ms['full']:.1f} ms)"),
     })
 
 
