@@ -32,27 +32,71 @@ class BodyGrid:
 
 
 def body_grid(mesh, pitch_m: float) -> BodyGrid:
-    """Voxelise a watertight (or union-of-watertight-parts) trimesh in its own frame.
+    """Voxelise a closed trimesh (or a union of closed parts) in its own frame.
 
-    Surface voxels come from subdividing the triangles to the pitch; the enclosed material
-    is filled by hole filling, so an open container's cavity (connected to the outside)
-    stays empty while its walls are solid. Walls thinner than ``pitch_m`` still come out
-    solid (surface voxels), one voxel thick.
+    A voxel is solid when its centre is inside the mesh: vertical rays through the voxel
+    centres' columns (nudged off the grid by a tiny irrational offset so they miss edges
+    and vertices) cross the triangles; the winding number below a centre (+1 entering
+    where the surface faces down, -1 leaving where it faces up) > 0 means inside. An
+    open container's cavity therefore stays empty and overlapping parts stay solid.
     """
-    import trimesh  # noqa: F401  (the mesh argument is a trimesh.Trimesh)
-    from scipy import ndimage
-
     if mesh is None or len(getattr(mesh, "faces", [])) == 0:
         raise UserError("obstacle mesh has no faces")
     if not pitch_m > 0:
         raise UserError(f"voxel pitch must be positive, got {pitch_m}")
-    vg = mesh.voxelized(pitch=float(pitch_m), method="subdivide")
-    surface = np.asarray(vg.matrix, dtype=bool)
-    # pad by one voxel so hole filling sees the outside all around
-    padded = np.pad(surface, 1)
-    filled = ndimage.binary_fill_holes(padded)
-    origin = np.asarray(vg.transform[:3, 3], dtype=np.float64) - float(pitch_m)
-    return BodyGrid(occupancy=filled, origin_m=origin, pitch_m=float(pitch_m))
+    p = float(pitch_m)
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    lo = verts.min(axis=0) - p
+    shape = tuple(int(n) for n in np.ceil((verts.max(axis=0) + p - lo) / p).astype(int) + 1)
+    # ray (column) positions, offset off the lattice of mesh coordinates
+    ox = lo[0] + p * 1.1e-4 * np.sqrt(2.0)
+    oy = lo[1] + p * 1.3e-4 * np.sqrt(3.0)
+    tri = verts[faces]  # (m, 3 vertices, 3)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    keep = np.abs(area2) > 1e-18  # vertical triangles: rays run along them
+    a, b, c, area2 = a[keep], b[keep], c[keep], area2[keep]
+    i0 = np.ceil((np.minimum(np.minimum(a[:, 0], b[:, 0]), c[:, 0]) - ox) / p).astype(np.int64)
+    i1 = np.floor((np.maximum(np.maximum(a[:, 0], b[:, 0]), c[:, 0]) - ox) / p).astype(np.int64)
+    j0 = np.ceil((np.minimum(np.minimum(a[:, 1], b[:, 1]), c[:, 1]) - oy) / p).astype(np.int64)
+    j1 = np.floor((np.maximum(np.maximum(a[:, 1], b[:, 1]), c[:, 1]) - oy) / p).astype(np.int64)
+    ni = np.maximum(i1 - i0 + 1, 0)
+    nj = np.maximum(j1 - j0 + 1, 0)
+    count = ni * nj
+    winding = np.zeros((shape[0], shape[1], shape[2] + 1), dtype=np.int32)
+    # candidate (triangle, column) pairs, in chunks to bound memory
+    order = np.nonzero(count)[0]
+    csum = np.cumsum(count[order])
+    chunk = 4_000_000
+    start_t = 0
+    while start_t < len(order):
+        base = csum[start_t - 1] if start_t else 0
+        stop_t = int(np.searchsorted(csum, base + chunk, side="right"))
+        stop_t = max(stop_t, start_t + 1)
+        t = order[start_t:stop_t]
+        reps = count[t]
+        tt = np.repeat(t, reps)
+        local = np.arange(reps.sum()) - np.repeat(np.cumsum(reps) - reps, reps)
+        ii = i0[tt] + local // nj[tt]
+        jj = j0[tt] + local % nj[tt]
+        x = ox + ii * p
+        y = oy + jj * p
+        A, B, C, D = a[tt], b[tt], c[tt], area2[tt]
+        # barycentric coordinates of (x, y) in the projected triangle
+        w_b = ((x - A[:, 0]) * (C[:, 1] - A[:, 1]) - (C[:, 0] - A[:, 0]) * (y - A[:, 1])) / D
+        w_c = ((B[:, 0] - A[:, 0]) * (y - A[:, 1]) - (x - A[:, 0]) * (B[:, 1] - A[:, 1])) / D
+        w_a = 1.0 - w_b - w_c
+        hit = (w_a >= 0) & (w_b >= 0) & (w_c >= 0)
+        z = w_a * A[:, 2] + w_b * B[:, 2] + w_c * C[:, 2]
+        # the projected winding sign is the sign of the normal's z: facing down = entering
+        step = np.where(D < 0, 1, -1).astype(np.int32)
+        kk = np.clip(np.ceil((z - lo[2]) / p).astype(np.int64), 0, shape[2])
+        ok = hit & (ii >= 0) & (ii < shape[0]) & (jj >= 0) & (jj < shape[1])
+        np.add.at(winding, (ii[ok], jj[ok], kk[ok]), step[ok])
+        start_t = stop_t
+    inside = np.cumsum(winding, axis=2)[:, :, :shape[2]] > 0
+    return BodyGrid(occupancy=inside, origin_m=lo, pitch_m=p)
 
 
 def cell_centres(shape: tuple[int, int, int], origin_m, dx_m: float) -> tuple[np.ndarray, ...]:
