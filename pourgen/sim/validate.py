@@ -4,9 +4,9 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
 
 * ``still-water``: a half-full tank at rest must stay at rest (max speed, surface drift,
   mass drift over time).
-* ``sloshing``: a closed tank released from a tilted surface; surface height at both end
-  walls and mass over time; the sloshing period against linear theory,
-  omega^2 = g k tanh(k h), k = pi / L.
+* ``sloshing``: a closed tank released from a tilted (first-mode, cosine) surface; surface
+  height at both end walls and mass over time; the first sloshing period against linear
+  theory, omega^2 = g k tanh(k h), k = pi / L.
 * ``dam-break``: a water column of width a and height 2a on a dry floor against a wall,
   released at t = 0; the leading edge against Martin & Moyce (1952).
 * ``poiseuille``: body-force-driven channel flow between two walls (plain LBM) against
@@ -174,13 +174,14 @@ def _sloshing(out: Path, size: str, arch: str):
                rows)
     arr = np.array(rows)
     diff = arr[:, 1] - arr[:, 2]
-    period = _period_from_crossings(arr[:, 0], diff - diff.mean())
+    period = _first_period(arr[:, 0], diff, period_theory)
     plt = _pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
     ax[0].plot(arr[:, 0], arr[:, 1] * 1e3, label="left wall")
     ax[0].plot(arr[:, 0], arr[:, 2] * 1e3, label="right wall")
     tt = np.linspace(0, arr[-1, 0], 400)
-    ax[0].plot(tt, (depth + amp * 8 / math.pi**2 * np.cos(omega * tt)) * 1e3, "k:", lw=0.8,
+    wall_amp = arr[0, 1] - depth  # the first mode's height at the first cell centre
+    ax[0].plot(tt, (depth + wall_amp * np.cos(omega * tt)) * 1e3, "k:", lw=0.8,
                label="linear theory (first mode)")
     ax[0].set_xlabel("t [s]")
     ax[0].set_ylabel("surface height [mm]")
@@ -188,7 +189,8 @@ def _sloshing(out: Path, size: str, arch: str):
     ax[1].plot(arr[:, 0], arr[:, 3] * 1e6)
     ax[1].set_xlabel("t [s]")
     ax[1].set_ylabel("mass drift [ppm]")
-    fig.suptitle(f"sloshing: period {period:.4f} s (theory {period_theory:.4f} s)", fontsize=8)
+    fig.suptitle(f"sloshing: first period {period:.4f} s (linear theory {period_theory:.4f} s)",
+                 fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "sloshing.png", dpi=120)
     plt.close(fig)
@@ -200,15 +202,20 @@ def _sloshing(out: Path, size: str, arch: str):
                      "tank_m": [length, width, height]}
 
 
-def _period_from_crossings(t: np.ndarray, y: np.ndarray) -> float:
-    """Mean period from the downward zero crossings of y(t) (linear interpolation)."""
-    tc = []
-    for i in range(len(y) - 1):
-        if y[i] > 0 >= y[i + 1]:
-            tc.append(t[i] + (t[i + 1] - t[i]) * y[i] / (y[i] - y[i + 1]))
-    if len(tc) < 2:
+def _first_period(t: np.ndarray, y: np.ndarray, guess: float) -> float:
+    """Time of the first return of y(t) to its starting crest, between 0.5 and 1.5 times
+    ``guess`` (parabolic refinement around the sampled maximum). Later periods are
+    distorted by the finite amplitude and wall run-up; the first one is the clean one."""
+    window = np.nonzero((t > 0.5 * guess) & (t < 1.5 * guess))[0]
+    if len(window) < 3:
         return float("nan")
-    return float((tc[-1] - tc[0]) / (len(tc) - 1))
+    i = int(window[np.argmax(y[window])])
+    if 0 < i < len(y) - 1:
+        y0, y1, y2 = y[i - 1], y[i], y[i + 1]
+        den = y0 - 2 * y1 + y2
+        shift = 0.5 * (y0 - y2) / den if den != 0 else 0.0
+        return float(t[i] + shift * (t[i + 1] - t[i]))
+    return float(t[i])
 
 
 # ---------------------------------------------------------------------- dam break

@@ -48,8 +48,9 @@ def test_poiseuille_profile_matches_analytic(tmp_path):
 
 @pytest.mark.slow
 def test_sloshing_period_and_mass(tmp_path):
-    """Linear theory's period within 10 % (measured +5.5 % at 32 cells: finite amplitude
-    and the coarse grid both lengthen it), mass exact to float32 rounding."""
+    """The first period within 10 % of linear theory (measured +7.6 % at 32 cells, +2.1 %
+    at 64: the coarse grid and the finite amplitude lengthen it), mass exact to float32
+    rounding."""
     fig = validate.run_case("sloshing", tmp_path, size="small", arch="cpu")
     assert abs(fig["period_rel_error"]) < 0.10
     assert fig["max_abs_mass_drift"] < 1e-5
