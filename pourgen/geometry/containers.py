@@ -7,8 +7,9 @@ by voxels for a user mesh (`VoxelCavity`).
 
 Sizes follow the authors' scene (a cup 1.3 units tall of radius 0.5, its inside about
 0.8 units across), scaled to a tumbler of 8 cm outer diameter. The walls are 8 mm (the
-mug's 7 mm), as thick as the paper's cup's at that scale, and at least 1.5 cells of
-the coarsest production preset (see ``pourgen.sim.pour.PRESETS``).
+mug's 7 mm), as thick as the paper's cup's at that scale: more than a cell of the
+coarsest grid preset (6.4 mm), which they must be to hold water when tilted (see
+``pourgen.sim.pour.PRESETS``).
 """
 
 from __future__ import annotations

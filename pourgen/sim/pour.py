@@ -38,7 +38,9 @@ import numpy as np
 
 from pourgen import __version__
 from pourgen.errors import UserError
+from pourgen.geometry import Container
 from pourgen.geometry.cavity import solid_voxels
+from pourgen.geometry.collision import grown_mesh
 from pourgen.records import (
     frame_name,
     is_complete,
@@ -68,6 +70,9 @@ class Preset:
     cells_across_cup: cells spanning the cup's 64 mm inside (sets dx for every variant).
     lattice_speed_limit: lattice speed given to the free-fall speed from the lip.
     surface_upsample: marching-cubes samples per cell (2 on coarse grids, see surface.py).
+    wall_margin_cells: the solver sees the containers grown by this many cells on every
+    side (:mod:`pourgen.geometry.collision`): walls sampled at cell centres leak along
+    diagonal links unless about 1.75 cells thick.
     smagorinsky: the LES constant C_s given to the solver.
     """
 
@@ -75,6 +80,7 @@ class Preset:
     cells_across_cup: float
     lattice_speed_limit: float
     surface_upsample: int
+    wall_margin_cells: float
     smagorinsky: float = 0.02
 
     @property
@@ -83,11 +89,17 @@ class Preset:
 
 
 PRESETS = {
-    # CI: the coarsest grid on which the 8 mm walls still hold water (a cell per wall)
-    "test": Preset("test", cells_across_cup=8, lattice_speed_limit=0.1, surface_upsample=2),
-    "quick": Preset("quick", cells_across_cup=12, lattice_speed_limit=0.1, surface_upsample=2),
-    # the authors' 180 cells over 5 units leave the cup's inside about 29 cells across
-    "paper": Preset("paper", cells_across_cup=29, lattice_speed_limit=0.1, surface_upsample=1),
+    # The coarsest grid on which the walls, grown by 0.4 cell, hold water: at 6.4 mm cells
+    # a cup or a mug held at 40 degrees keeps all its liquid for 1 s (the bare 7-8 mm
+    # walls lose 43 % of the cup's; grown by 0.25 cell the mug's still lose 7 %).
+    "test": Preset("test", cells_across_cup=10, lattice_speed_limit=0.15, surface_upsample=2,
+                   wall_margin_cells=0.4),
+    "quick": Preset("quick", cells_across_cup=10, lattice_speed_limit=0.1, surface_upsample=2,
+                    wall_margin_cells=0.4),
+    # the authors' 180 cells over 5 units leave the cup's inside about 29 cells across;
+    # the walls are then 3 cells or more
+    "paper": Preset("paper", cells_across_cup=29, lattice_speed_limit=0.1, surface_upsample=1,
+                    wall_margin_cells=0.0),
 }
 
 
@@ -96,6 +108,12 @@ def get_preset(name: str) -> Preset:
         return PRESETS[name]
     except KeyError:
         raise UserError(f"unknown preset {name!r}: one of {', '.join(PRESETS)}") from None
+
+
+def collision_mesh(container: Container, preset: Preset):
+    """The mesh the solver voxelises for ``container``: grown by the preset's wall margin."""
+    dx = preset.dx_m
+    return grown_mesh(container.mesh, preset.wall_margin_cells * dx, dx / 4.0)
 
 
 def frame_units(scene: PourScene, preset: Preset, fps: int) -> tuple[Units, int]:
@@ -137,11 +155,12 @@ class _Run:
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
         s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=arch, smagorinsky=preset.smagorinsky)
-        s.add_static_obstacle(scene.target.mesh, scene.target_pose)
-        s.add_moving_obstacle("pourer", scene.pourer.mesh, scene.pourer_pose(0.0))
+        pourer_solid = collision_mesh(scene.pourer, preset)
+        s.add_static_obstacle(collision_mesh(scene.target, preset), scene.target_pose)
+        s.add_moving_obstacle("pourer", pourer_solid, scene.pourer_pose(0.0))
         # the upright pourer's walls at the cell centres, to fill only free cavity cells (the
         # solver's own voxelisation may take a few more wall cells; it drops liquid there)
-        upright = scene.pourer.mesh.copy()
+        upright = pourer_solid.copy()
         upright.apply_transform(scene.pourer_pose(0.0))
         solid = solid_voxels(upright, lo, dx, scene.shape)
         liquid, self.fill_level_z_m = scene.initial_liquid(solid)

@@ -16,7 +16,7 @@ from pourgen.sim.pour import CHECKPOINT_DIR, CHECKPOINT_NAME, Preset, simulate_v
 from pourgen.variants import VARIANTS
 
 # a grid coarser than any preset (12.8 mm cells), for runs that only check plumbing
-TINY = Preset("tiny", cells_across_cup=5, lattice_speed_limit=0.1, surface_upsample=1)
+TINY = Preset("tiny", cells_across_cup=5, lattice_speed_limit=0.1, surface_upsample=1, wall_margin_cells=0.4)
 
 
 def _volumes(path):
