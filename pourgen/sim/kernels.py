@@ -185,8 +185,8 @@ def init_equilibrium(f: F19, rho: F32):
 
 
 @ti.kernel
-def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F32,
-                   rho_out: F32, wall_u: V3, bad: I32, tau0: ti.f32, les_c: ti.f32,
+def stream_collide(f: F19, src: ti.i32, flag: U8, bulk: U8, mass: F32, massex: F32,
+                   phi: F32, rho_out: F32, wall_u: V3, bad: I32, tau0: ti.f32, les_c: ti.f32,
                    g: ti.f32, les: ti.template(), free_surface: ti.template(),
                    periodic: ti.template()):
     """Pull-stream buffer ``src`` into buffer 1 - src and collide; mass exchange."""
@@ -203,34 +203,50 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, mass: F32, massex: F32, phi: F
                 has_fluid = False
                 has_liquid = False
                 dm = 0.0
-                phi_self = phi[i, j, k]
                 is_interface = (fl & L.INTERFACE) != 0
-                gas_possible = False  # only interface cells border gas
-                if ti.static(free_surface):
-                    gas_possible = is_interface
-                for q in ti.static(range(1, 19)):
-                    p = ti.static(_OPP[q])
-                    a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
-                    fs = flag[a, b, c]
-                    if fs & L.SOLID:
-                        # bounce-back from a wall moving with wall_u (Ladd)
-                        uw = wall_u[a, b, c]
-                        cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
-                        fin[q] = fo[p] + 6.0 * _W[q] * cuw
-                    elif gas_possible and (fs & L.GAS) != 0:
-                        gas_mask |= ti.static(1 << q)
-                    else:
+                if fl == L.FLUID and bulk[i, j, k] != 0:
+                    # inside the liquid (all 18 neighbours were fluid at the last step,
+                    # and any that stopped being fluid since is interface, whose link
+                    # weight from a fluid cell is also 1): no flag checks
+                    for q in ti.static(range(1, 19)):
+                        p = ti.static(_OPP[q])
+                        a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
                         v = f[src, a, b, c][q]
                         fin[q] = v
                         if ti.static(free_surface):
-                            has_liquid = True
-                            if fs & L.FLUID:
-                                has_fluid = True
-                                dm += v - fo[p]
-                            elif is_interface:
-                                dm += 0.5 * (phi_self + phi[a, b, c]) * (v - fo[p])
-                            else:
-                                dm += v - fo[p]
+                            dm += v - fo[p]
+                else:
+                    phi_self = phi[i, j, k]
+                    gas_possible = False  # only interface cells border gas
+                    if ti.static(free_surface):
+                        gas_possible = is_interface
+                    all_fluid = fl == L.FLUID
+                    for q in ti.static(range(1, 19)):
+                        p = ti.static(_OPP[q])
+                        a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
+                        fs = flag[a, b, c]
+                        if fs != L.FLUID:
+                            all_fluid = False
+                        if fs & L.SOLID:
+                            # bounce-back from a wall moving with wall_u (Ladd)
+                            uw = wall_u[a, b, c]
+                            cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
+                            fin[q] = fo[p] + 6.0 * _W[q] * cuw
+                        elif gas_possible and (fs & L.GAS) != 0:
+                            gas_mask |= ti.static(1 << q)
+                        else:
+                            v = f[src, a, b, c][q]
+                            fin[q] = v
+                            if ti.static(free_surface):
+                                has_liquid = True
+                                if fs & L.FLUID:
+                                    has_fluid = True
+                                    dm += v - fo[p]
+                                elif is_interface:
+                                    dm += 0.5 * (phi_self + phi[a, b, c]) * (v - fo[p])
+                                else:
+                                    dm += v - fo[p]
+                    bulk[i, j, k] = ti.u8(1) if all_fluid else ti.u8(0)
                 if ti.static(free_surface):
                     if gas_mask != 0:
                         # gas side: reconstruct from the atmospheric density rho_A = 1
@@ -468,8 +484,8 @@ def classify_cover(occ: ti.types.ndarray(dtype=ti.u8, ndim=3), code: ti.i32, obs
 
 
 @ti.kernel
-def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, obst: U8, transit: U8,
-                mass: F32, phi: F32, rho: F32, wall_u: V3, g: ti.f32,
+def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, bulk: U8, obst: U8,
+                transit: U8, mass: F32, phi: F32, rho: F32, wall_u: V3, g: ti.f32,
                 periodic: ti.template()):
     """Covered cells turn solid and keep their mass (held in the wall); uncovered cells
     reopen as interface (equilibrium of their staying liquid neighbours) or gas."""
@@ -481,6 +497,10 @@ def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, obst: U8, transit: 
                 flag[i, j, k] = ti.u8(L.SOLID)
                 obst[i, j, k] = ti.u8(code)
                 phi[i, j, k] = 0.0
+                # neighbours must check their links again (each writes the same 0)
+                for q in ti.static(range(1, 19)):
+                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                    bulk[a, b, c] = ti.u8(0)
             elif tr == 2:
                 rs = 0.0
                 us = ti.Vector([0.0, 0.0, 0.0])

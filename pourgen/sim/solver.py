@@ -153,6 +153,7 @@ class FreeSurfaceLBM:
         weakref.finalize(self, _release_fields, fields)
         self._f = fields.f
         self._flag, self._obst, self._transit = fields.flag, fields.obst, fields.transit
+        self._bulk = fields.bulk
         self._mass, self._massex = fields.mass, fields.massex
         self._phi, self._rho = fields.phi, fields.rho
         self._wall_u, self._bad = fields.wall_u, fields.bad
@@ -271,6 +272,7 @@ class FreeSurfaceLBM:
         self._massex.fill(0.0)
         self._wall_u.fill(0.0)
         self._transit.fill(0)
+        self._bulk.fill(0)
         self._bad.fill(0)
         K.init_equilibrium(self._f, self._rho)
         self._cur = 0
@@ -305,8 +307,8 @@ class FreeSurfaceLBM:
         per = self.periodic
         for _ in range(int(n)):
             src = self._cur
-            K.stream_collide(self._f, src, self._flag, self._mass, self._massex, self._phi,
-                             self._rho, self._wall_u, self._bad, self._tau0, self._les_c,
+            K.stream_collide(self._f, src, self._flag, self._bulk, self._mass, self._massex,
+                             self._phi, self._rho, self._wall_u, self._bad, self._tau0, self._les_c,
                              self._g, self._les_c > 0.0, self.free_surface, per)
             dst = 1 - src
             if self.free_surface:
@@ -379,8 +381,8 @@ class FreeSurfaceLBM:
                          ti.Vector((mv.grid.origin_m / dx).tolist()), dx / mv.grid.pitch_m,
                          ti.Vector((v * dt / dx).tolist()), ti.Vector((w * dt).tolist()),
                          ti.Vector(cells(pivot)))
-        K.apply_cover(self._f, self._cur, mv.code, self._flag, self._obst, self._transit,
-                      self._mass, self._phi, self._rho, self._wall_u, self._g, per)
+        K.apply_cover(self._f, self._cur, mv.code, self._flag, self._bulk, self._obst,
+                      self._transit, self._mass, self._phi, self._rho, self._wall_u, self._g, per)
         K.share_held(mv.code, self._flag, self._obst, self._mass, self._massex, per)
         mv.pose = pose
         mv.pose_step = self.steps
@@ -464,6 +466,7 @@ class FreeSurfaceLBM:
             "phi": self._phi.to_numpy(),
             "rho": self._rho.to_numpy(),
             "obst": self._obst.to_numpy(),
+            "bulk": self._bulk.to_numpy(),
             "wall_u": self._wall_u.to_numpy(),
             "steps": np.array(self.steps, dtype=np.int64),
             "mass0": np.array(self._mass0, dtype=np.float64),
@@ -494,6 +497,7 @@ class FreeSurfaceLBM:
         self._obst.from_numpy(np.asarray(d["obst"], dtype=np.uint8))
         self._wall_u.from_numpy(np.asarray(d["wall_u"], dtype=np.float32))
         self._transit.fill(0)
+        self._bulk.from_numpy(np.asarray(d["bulk"], dtype=np.uint8))
         self._bad.fill(0)
         self.steps = int(d["steps"])
         self._mass0 = float(d["mass0"])
@@ -511,6 +515,7 @@ class _Fields:
     flag: object  # (X, Y, Z) u8 cell flags (lattice.FLUID, ...)
     obst: object  # (X, Y, Z) u8 obstacle id (0 none, 1 static/wall, 2.. moving)
     transit: object  # (X, Y, Z) u8 scratch for obstacle moves
+    bulk: object  # (X, Y, Z) u8: 1 where all neighbours were fluid (fast path)
     mass: object  # (X, Y, Z) float32
     massex: object  # (X, Y, Z) float32 excess mass handed to each liquid neighbour
     phi: object  # (X, Y, Z) float32 fill
@@ -533,14 +538,14 @@ def _acquire_fields(shape: tuple) -> _Fields:
     fb = ti.FieldsBuilder()
     f = ti.Vector.field(19, ti.f32)
     fb.dense(ti.ijkl, (2,) + shape).place(f)
-    flag, obst, transit = (ti.field(ti.u8) for _ in range(3))
+    flag, obst, transit, bulk = (ti.field(ti.u8) for _ in range(4))
     mass, massex, phi, rho = (ti.field(ti.f32) for _ in range(4))
     wall_u = ti.Vector.field(3, ti.f32)
-    fb.dense(ti.ijk, shape).place(flag, obst, transit, mass, massex, phi, rho, wall_u)
+    fb.dense(ti.ijk, shape).place(flag, obst, transit, bulk, mass, massex, phi, rho, wall_u)
     bad = ti.field(ti.i32)
     fb.dense(ti.i, 1).place(bad)
     fb.finalize()
-    return _Fields(shape, f, flag, obst, transit, mass, massex, phi, rho, wall_u, bad)
+    return _Fields(shape, f, flag, obst, transit, bulk, mass, massex, phi, rho, wall_u, bad)
 
 
 def _release_fields(fields: _Fields) -> None:

@@ -276,7 +276,7 @@ def _dam_break(out: Path, size: str, arch: str):
     fig.savefig(out / "front.png", dpi=120)
     plt.close(fig)
     _write_csv(out / "front_vs_experiment.csv", ["T", "Z_experiment", "Z_simulated", "rel_error"],
-               zip(exp_T.tolist(), exp_Z.tolist(), sim_at_exp.tolist(), rel.tolist()))
+               zip(exp_T.tolist(), exp_Z.tolist(), sim_at_exp.tolist(), rel.tolist(), strict=True))
     figures = {"front_mean_abs_rel_error": float(np.abs(rel).mean()),
                "front_max_abs_rel_error": float(np.abs(rel).max()),
                "front_mean_rel_error": float(rel.mean()),
@@ -308,7 +308,7 @@ def _poiseuille(out: Path, size: str, arch: str):
     exact = g * x * (gap - x) / (2 * nu)
     err = float(np.sqrt(np.mean((uz - exact) ** 2)) / np.sqrt(np.mean(exact**2)))
     _write_csv(out / "poiseuille.csv", ["x_m", "u_m_s", "u_analytic_m_s"],
-               zip(x.tolist(), uz.tolist(), exact.tolist()))
+               zip(x.tolist(), uz.tolist(), exact.tolist(), strict=True))
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.6))
     xx = np.linspace(0, gap, 200)
