@@ -150,3 +150,34 @@ def test_moving_obstacle_resume_is_bit_identical():
     da, db = a.state_dict(), b.state_dict()
     for key in da:
         assert np.array_equal(da[key], db[key]), key
+
+
+@pytest.mark.slow
+def test_pouring_out_stays_stable_and_conserves_mass():
+    """The cup is tipped 90 degrees about its rim in 0.6 s and held: the liquid pours out,
+    breaks into a stream and droplets, and lands. Droplets cut off from all liquid (they
+    could never move on the lattice) turn into hidden gas-cell mass, cells running away
+    under gravity are capped at lattice speed 0.25, so nothing blows up, and the total
+    mass stays within 1e-5 relative (float32 rounding)."""
+    domain = (0.16, 0.07, 0.12)
+    units = Units.from_resolution(domain, 32, max_speed_m_s=1.0)
+    s = solver.FreeSurfaceLBM(units, arch="cpu")
+    rim = np.array([0.06 + INNER[0] / 2 + WALL, domain[1] / 2, 0.06 + INNER[2]])
+    base = trimesh.transformations.translation_matrix((0.06, domain[1] / 2, 0.06))
+
+    def pose(theta):
+        return trimesh.transformations.rotation_matrix(theta, (0, 1, 0), point=rim) @ base
+
+    s.add_moving_obstacle("cup", _cup(), pose(0.0))
+    z = (np.arange(s.shape[2]) + 0.5) * units.dx_m
+    s.add_liquid_mask(_cavity_mask(s, pose(0.0)) & (z < 0.06 + 0.6 * INNER[2])[None, None, :])
+    m0 = s.total_mass()
+    rate = math.radians(90) / 0.6
+    for _ in range(units.steps_for(0.9)):
+        s.step(1)
+        s.set_obstacle_pose("cup", pose(min(rate * s.time_s, math.radians(90))))
+    assert abs(s.total_mass() - m0) / m0 < 1e-5
+    inside = s.liquid_volume_in_mask(_cavity_mask(s, pose(math.radians(90))))
+    assert inside < 0.6 * s.liquid_volume_m3()  # most of it has poured out
+    speed = np.linalg.norm(s.velocity_m_s(), axis=-1)
+    assert np.isfinite(speed).all() and speed.max() <= units.to_si_velocity(0.25) * 1.01
