@@ -54,20 +54,24 @@ def bandwidth_gb_s(ti, n_elems: int = 64 * 1024 * 1024, reps: int = 10) -> float
     return 12.0 * n_elems / best / 1e9
 
 
-def mlups(ti, sim, seconds: float) -> float:
-    """Cell updates per second (millions), timed over at least ``seconds``."""
+def mlups(ti, sim, seconds: float) -> tuple[float, float]:
+    """Cell updates per second (millions) over at least ``seconds``: per wall-clock second,
+    and per CPU-second of this process (all its threads; a steadier figure on a machine
+    shared with other jobs)."""
     sim.step(3)  # compile / warm up
     ti.sync()
     cells = sim.shape[0] * sim.shape[1] * sim.shape[2]
     steps = 0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     while True:
         sim.step(5)
         steps += 5
         ti.sync()
         elapsed = time.perf_counter() - t0
         if elapsed >= seconds:
-            return cells * steps / elapsed / 1e6
+            cpu = time.process_time() - c0
+            return cells * steps / elapsed / 1e6, cells * steps / cpu / 1e6
 
 
 def main() -> None:
@@ -91,22 +95,23 @@ def main() -> None:
     side = 0.2
     units = Units.from_resolution((side, side, side), n, max_speed_m_s=1.0)
     plain = FreeSurfaceLBM(units, arch=arch, free_surface=False)
-    plain_rate = mlups(ti, plain, args.seconds)
+    plain_rate, plain_cpu = mlups(ti, plain, args.seconds)
     del plain
     roof_plain = bw * 1e9 / PLAIN_BYTES / 1e6
     print(f"plain stream-collide {n}^3: {plain_rate:.1f} MLUPS = "
           f"{plain_rate / roof_plain:.0%} of the roofline ({roof_plain:.0f} MLUPS at "
-          f"{PLAIN_BYTES} B/cell)", flush=True)
+          f"{PLAIN_BYTES} B/cell); {plain_cpu:.1f} MLUP per CPU-second", flush=True)
 
     fs = FreeSurfaceLBM(units, arch=arch)
     fs.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
     fs.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
-    fs_rate = mlups(ti, fs, args.seconds)
+    fs_rate, fs_cpu = mlups(ti, fs, args.seconds)
     liquid = float((fs.cell_types() != 0).mean())
     roof_fs = bw * 1e9 / FREE_SURFACE_BYTES / 1e6
     print(f"free-surface step {n}^3 ({liquid:.0%} of cells liquid): {fs_rate:.1f} MLUPS = "
           f"{fs_rate / roof_fs:.0%} of the roofline ({roof_fs:.0f} MLUPS at "
-          f"{FREE_SURFACE_BYTES} B/cell), {fs_rate / plain_rate:.2f} x plain", flush=True)
+          f"{FREE_SURFACE_BYTES} B/cell), {fs_rate / plain_rate:.2f} x plain; "
+          f"{fs_cpu:.1f} MLUP per CPU-second", flush=True)
 
     where = f"{arch}, {n}^3"
     record(results, {
@@ -121,6 +126,10 @@ def main() -> None:
             f"measured bandwidth / {FREE_SURFACE_BYTES} B per cell update"),
         "lbm_free_surface_vs_plain": (fs_rate / plain_rate, "ratio",
                                       "plain stream-collide rate, same run"),
+        "lbm_plain_mlup_per_cpu_s": (plain_cpu, "MLUP/CPU-s",
+                                     f"plain step, cell updates per CPU-second, {where}"),
+        "lbm_free_surface_mlup_per_cpu_s": (fs_cpu, "MLUP/CPU-s",
+                                            f"free-surface step, per CPU-second, {where}"),
     })
 
 
