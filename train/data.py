@@ -68,17 +68,28 @@ def split_sequences(seqs: list[Sequence], test_fraction: float, by: str,
                     seed: int) -> tuple[list[Sequence], list[Sequence]]:
     """(train, test): held-out whole sequences, or whole simulations when ``by="sim"``.
 
-    The groups are shuffled by ``seed`` and the last ``ceil(test_fraction * n)`` (at
-    least one, at most n - 1) are held out.
+    Groups are shuffled by ``seed`` and ``ceil(test_fraction * n)`` of them (at least
+    one, at most n - 1) are held out. Split by sequence, negatives and sequences with
+    liquid are held out in that proportion each (at least one negative when there are
+    two or more), so the test set shows how a network does without liquid.
     """
     key = (lambda s: s.sim_id) if by == "sim" else (lambda s: s.render_id)
     groups = sorted({key(s) for s in seqs})
     if len(groups) < 2:
         raise UserError(f"need at least 2 {'simulations' if by == 'sim' else 'sequences'} "
                         f"to hold some out for testing, the dataset has {len(groups)}")
-    order = np.random.default_rng(seed).permutation(len(groups))
-    n_test = min(len(groups) - 1, max(1, int(np.ceil(test_fraction * len(groups)))))
-    test_groups = {groups[j] for j in order[len(groups) - n_test:]}
+    rng = np.random.default_rng(seed)
+    negative = {s.render_id for s in seqs if s.negative} if by == "render" else set()
+    strata = [[g for g in groups if g not in negative], [g for g in groups if g in negative]]
+    test_groups: set[str] = set()
+    for stratum in strata:
+        if len(stratum) < 2:
+            continue
+        order = rng.permutation(len(stratum))
+        n_test = min(len(stratum) - 1, max(1, int(np.ceil(test_fraction * len(stratum)))))
+        test_groups |= {stratum[j] for j in order[:n_test]}
+    if not test_groups:  # too few to stratify: hold out any one
+        test_groups = {groups[int(rng.integers(len(groups)))]}
     train = [s for s in seqs if key(s) not in test_groups]
     test = [s for s in seqs if key(s) in test_groups]
     return train, test

@@ -20,6 +20,7 @@ def test_split_holds_out_whole_sequences(synthetic_dataset):
     assert not {s.render_id for s in train} & {s.render_id for s in test}
     again = split_sequences(seqs, 0.25, "render", seed=3)[1]
     assert [s.render_id for s in again] == [s.render_id for s in test]
+    assert sum(s.negative for s in test) == 1  # 4 negatives: one held out, 3 of 12 positives
     by_sim = split_sequences(seqs, 0.25, "sim", seed=3)
     assert not {s.sim_id for s in by_sim[0]} & {s.sim_id for s in by_sim[1]}
 
