@@ -290,28 +290,29 @@ def stream_collide(f: F19, src: ti.i32, flag: U8, bulk: U8, mass: F32, massex: F
 
 @ti.kernel
 def surface_1(flag: U8, periodic: ti.template()):
-    """Gas next to a cell becoming fluid -> interface; such emptying cells stay interface."""
+    """Gas next to a cell becoming fluid -> interface; such emptying cells stay interface.
+
+    Scattered from the (few) cells becoming fluid: several may write the same value to
+    one neighbour, and the result does not depend on their order.
+    """
     n = interior(flag)
     for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
         for k in range(1, n[2] + 1):
-            fl = flag[i, j, k]
-            if fl == L.GAS or fl == L.IG:
-                near = False
+            if flag[i, j, k] == L.IF:
                 for q in ti.static(range(1, 19)):
                     a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    if flag[a, b, c] & L.TO_FLUID:
-                        near = True
-                if near:
-                    if fl == L.GAS:
-                        flag[i, j, k] = ti.u8(L.GI)
-                    else:
-                        flag[i, j, k] = ti.u8(L.INTERFACE)
+                    fn = flag[a, b, c]
+                    if fn == L.GAS:
+                        flag[a, b, c] = ti.u8(L.GI)
+                    elif fn == L.IG:
+                        flag[a, b, c] = ti.u8(L.INTERFACE)
 
 
 @ti.kernel
 def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template()):
     """New interface cells: equilibrium of the neighbours' mean density and velocity.
-    Fluid next to a cell becoming gas -> interface."""
+    Fluid next to a cell becoming gas -> interface (scattered from those cells; the
+    neighbour averages read the fluid/interface bits, the same before and after)."""
     n = interior(flag)
     for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
         for k in range(1, n[2] + 1):
@@ -335,14 +336,11 @@ def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.t
                     u_n = us / cnt
                 f[buf, i, j, k] = feq(rho_n, u_n)
                 rho[i, j, k] = rho_n
-            elif fl == L.FLUID:
-                near = False
+            elif fl == L.IG:
                 for q in ti.static(range(1, 19)):
                     a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    if flag[a, b, c] & L.TO_GAS:
-                        near = True
-                if near:
-                    flag[i, j, k] = ti.u8(L.INTERFACE)
+                    if flag[a, b, c] == L.FLUID:
+                        flag[a, b, c] = ti.u8(L.INTERFACE)
 
 
 @ti.func
