@@ -138,7 +138,8 @@ def _still_water(out: Path, size: str, arch: str):
                "max_surface_drift_m": float(np.abs(arr[:, 2]).max()),
                "max_abs_mass_drift": float(np.abs(arr[:, 3]).max()),
                "steps": s.steps}
-    return figures, {"units": units.as_dict(), "depth_m": depth, "tank_m": list(box)}
+    return figures, {"units": units.as_dict(), "depth_m": depth, "tank_m": list(box),
+                     "smagorinsky": s.smagorinsky}
 
 
 # ---------------------------------------------------------------------- sloshing
@@ -199,7 +200,7 @@ def _sloshing(out: Path, size: str, arch: str):
                if math.isfinite(period) else float("nan"),
                "max_abs_mass_drift": float(np.abs(arr[:, 3]).max()), "steps": s.steps}
     return figures, {"units": units.as_dict(), "depth_m": depth, "amplitude_m": amp,
-                     "tank_m": [length, width, height]}
+                     "tank_m": [length, width, height], "smagorinsky": s.smagorinsky}
 
 
 def _first_period(t: np.ndarray, y: np.ndarray, guess: float) -> float:
@@ -283,7 +284,7 @@ def _dam_break(out: Path, size: str, arch: str):
                "max_abs_mass_drift": drift, "steps": s.steps}
     meta = {"column_width_m": a, "column_height_m": 2 * a, "gravity_m_s2": g,
             "domain_m": [length, width, height], "cells_per_column_width": cells_a,
-            "units": units.as_dict(),
+            "units": units.as_dict(), "smagorinsky": s.smagorinsky,
             "experiment": "Martin & Moyce (1952), Phil. Trans. R. Soc. A 244, 312-324, Table 2"}
     return figures, meta
 
