@@ -73,7 +73,8 @@ class Preset:
     wall_margin_cells: the solver sees the containers grown by this many cells on every
     side (:mod:`pourgen.geometry.collision`): walls sampled at cell centres leak along
     diagonal links unless about 1.75 cells thick.
-    smagorinsky: the LES constant C_s given to the solver.
+    smagorinsky: the LES constant C_s given to the solver (its eddy viscosity is what
+    keeps water's near-inviscid lattice stable; 0.02 let the tilting cup blow up).
     """
 
     name: str
@@ -81,7 +82,7 @@ class Preset:
     lattice_speed_limit: float
     surface_upsample: int
     wall_margin_cells: float
-    smagorinsky: float = 0.02
+    smagorinsky: float = 0.1
 
     @property
     def dx_m(self) -> float:
@@ -356,6 +357,7 @@ def simulate_variant(
         "mass_drift": float(totals[-1] / v0 - 1.0),
         "max_abs_mass_drift": float(np.abs(totals / v0 - 1.0).max()),
         "spill_layer_m": SPILL_LAYER_CELLS * scene.dx_m,
+        "wall_margin_m": spec.wall_margin_cells * scene.dx_m,
         "containers": ["pourer", "target"],
         "arch": run.solver.arch,
         "seed": 0,

@@ -136,18 +136,19 @@ def test_bad_settings_are_user_errors(tmp_path):
 
 @pytest.mark.slow
 def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
-    """The 60 %-full cup, slow pour, first 6.5 s on the test grid.
+    """The 60 %-full cup, slow pour, first 7.5 s (to 67 degrees) on the test grid.
 
     It must start to spill when the tilt reaches the analytic spill tilt of a cylinder of
-    its inner radius and height filled to its fill height (within SPILL_TOL_DEG: a cell
-    of the grid moves the lip by 5 mm, about 4 degrees here), keep pourer + target +
-    flight + spilled equal to the initial volume (1e-4: float32 mass sums), and end with
-    liquid in the bowl.
+    its inner radius and height filled to its fill height, as the solver sees it (the
+    walls grown by the preset's margin m: radius r - m, floor raised by m, crest raised
+    by m), within spill_tol_deg (a cell of the grid moves the lip by 6.4 mm, about 5
+    degrees here); keep pourer + target + flight + spilled equal to the initial volume
+    (1e-4: float32 mass sums); and end with liquid in the bowl.
     """
     from pourgen.geometry.spill import spill_tilt_deg
 
     spill_tol_deg = 6.0
-    path = simulate_variant("cup-bowl-f60-slow", tmp_path, preset="test", duration_s=6.5,
+    path = simulate_variant("cup-bowl-f60-slow", tmp_path, preset="test", duration_s=7.5,
                             arch="cpu", checkpoint_every=0, progress=False)
     meta = json.loads((path / "meta.json").read_text())
     rows = _volumes(path)
@@ -155,8 +156,9 @@ def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
     for row in rows:
         total = row["pourer_m3"] + row["target_m3"] + row["flight_m3"] + row["spilled_m3"]
         assert total == pytest.approx(v0, rel=1e-4), row
-    analytic = spill_tilt_deg(meta["pourer_inner_radius_m"], meta["pourer_inner_height_m"],
-                              meta["pourer_fill_height_m"])
+    m = meta["wall_margin_m"]
+    analytic = spill_tilt_deg(meta["pourer_inner_radius_m"] - m, meta["pourer_inner_height_m"],
+                              meta["pourer_fill_height_m"] - m)
     left = [r for r in rows if v0 - r["pourer_m3"] > 0.005 * v0]
     assert left, "nothing left the cup"
     onset_tilt = 9.0 * left[0]["t_s"]  # the slow pour tilts at 9 deg/s
