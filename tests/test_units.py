@@ -16,6 +16,10 @@ def test_from_resolution_chooses_dx_and_dt():
     assert u.to_lattice_velocity(2.0) == pytest.approx(0.1)
     assert u.to_si_velocity(u.to_lattice_velocity(0.7)) == pytest.approx(0.7)
     assert u.gravity_lattice == pytest.approx(9.81 * u.dt_s**2 / u.dx_m)
+    assert u.to_si_length(u.to_lattice_length(0.07)) == pytest.approx(0.07)
+    assert u.to_si_time(u.steps_for(0.5)) == pytest.approx(0.5, abs=u.dt_s)
+    assert u.to_si_volume(1.0) == pytest.approx(u.dx_m**3)
+    assert u.to_lattice_angular_velocity(2.0) == pytest.approx(2.0 * u.dt_s)
     assert u.tau == pytest.approx(0.5 + 3 * 1e-6 * u.dt_s / u.dx_m**2)
     text = u.describe()
     assert "1 cell = 3.12 mm" in text and "1 step = " in text and "tau = " in text

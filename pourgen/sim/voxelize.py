@@ -99,12 +99,6 @@ def body_grid(mesh, pitch_m: float) -> BodyGrid:
     return BodyGrid(occupancy=inside, origin_m=lo, pitch_m=p)
 
 
-def cell_centres(shape: tuple[int, int, int], origin_m, dx_m: float) -> tuple[np.ndarray, ...]:
-    """Per-axis cell-centre coordinates (metres): origin + (index + 0.5) * dx."""
-    o = np.asarray(origin_m, dtype=np.float64)
-    return tuple(o[a] + (np.arange(shape[a]) + 0.5) * dx_m for a in range(3))
-
-
 def occupancy_at_pose(grid: BodyGrid, pose: np.ndarray, shape: tuple[int, int, int],
                       origin_m, dx_m: float) -> np.ndarray:
     """Which solver cells the body covers at ``pose`` (4x4 body -> world).
