@@ -68,12 +68,17 @@ def liquid_surface(
         blurred = ndimage.gaussian_filter(f, sigma_cells, mode="constant", cval=0.0)
         # a liquid cell the blur would turn to gas (a stream or droplet a cell across) keeps its fill
         f = np.where((f >= LEVEL) & (blurred < LEVEL), f, blurred)
+    # only the box around the liquid can hold the level set (a cell of gas all round)
+    near = np.nonzero(f > 1e-3)
+    lo = np.maximum(np.array([a.min() for a in near]) - 1, 0)
+    hi = np.minimum(np.array([a.max() for a in near]) + 2, f.shape)
+    f = f[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
     if upsample == 2:  # 2n - 1 samples per axis: the old cell centres and the midpoints
         n = np.array(f.shape)
         f = ndimage.zoom(f, (2 * n - 1) / n, order=1, grid_mode=False)
     verts, faces, _, _ = marching_cubes(f, level=LEVEL, allow_degenerate=False)
     # padded index -> world: one cell of padding, cell centres at +0.5
-    verts = np.asarray(origin_m, dtype=np.float64) + (verts / upsample - 0.5) * dx_m
+    verts = np.asarray(origin_m, dtype=np.float64) + (lo + verts / upsample - 0.5) * dx_m
     mesh = trimesh.Trimesh(verts, faces[:, ::-1], process=True)
     if taubin_iterations > 0 and len(mesh.faces):
         trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=taubin_iterations)
