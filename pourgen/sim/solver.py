@@ -60,6 +60,8 @@ MASS_RUNAWAY = 0.05
 #: every this many steps the mass is summed (float64) to catch a runaway.
 MASS_CHECK_EVERY = 64
 _FIRST_MOVING = 2
+_STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
+               "mass0", "shape")
 
 
 class SimulationBlowUp(RuntimeError):
@@ -479,6 +481,10 @@ class FreeSurfaceLBM:
 
     def load_state_dict(self, d: dict) -> None:
         """Restore a :meth:`state_dict` into a solver built with the same scene."""
+        missing = [k for k in _STATE_KEYS if k not in d]
+        if missing:
+            raise UserError(f"checkpoint lacks {', '.join(missing)}: it was written by another "
+                            "solver version; start the simulation again")
         if tuple(np.asarray(d["shape"]).tolist()) != self.shape:
             raise UserError(f"checkpoint grid {tuple(np.asarray(d['shape']).tolist())} does "
                             f"not match this grid {self.shape}")

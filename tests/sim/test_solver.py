@@ -131,6 +131,9 @@ def test_state_dict_resume_is_bit_identical():
     for key in da:
         assert np.array_equal(da[key], db[key]), key
     assert b.time_s == a.time_s
+    del saved["bulk"]
+    with pytest.raises(UserError, match="lacks bulk"):
+        b.load_state_dict(saved)
 
 
 def test_blow_up_names_the_step():
