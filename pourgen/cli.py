@@ -123,9 +123,12 @@ def simulate(variant_ids, out_dir, preset, duration_s, arch, checkpoint_every) -
 @click.option("--width", type=int, default=400, show_default=True)
 @click.option("--height", type=int, default=300, show_default=True)
 @click.option("--negative-share", type=float, default=0.0, show_default=True,
-              help="Share of sequences rendered without liquid.")
+              help="Probability of a sequence rendered without liquid.")
+@click.option("--viewpoints", type=click.Choice(["all", "paper"]), default="all", show_default=True,
+              help="Draw the viewpoint from all 48 or the 6 the paper used.")
+@click.option("--frame-stride", type=int, default=1, show_default=True, help="Render every n-th frame.")
 @set_option
-def render(sim_dirs, out_dir, n, seed, width, height, negative_share, overrides) -> None:
+def render(sim_dirs, out_dir, n, seed, width, height, negative_share, viewpoints, frame_stride, overrides) -> None:
     """Render N sequences of each simulation with sampled render variables.
 
     --set fixes a render variable, e.g. --set ior=1.33 --set reflectivity=none
@@ -134,14 +137,16 @@ def render(sim_dirs, out_dir, n, seed, width, height, negative_share, overrides)
     from pourgen.config import RenderConfig, parse_override
     from pourgen.records import SimulationRecord
 
-    RenderConfig(width=width, height=height, renders_per_sim=n, negative_share=negative_share)
+    RenderConfig(width=width, height=height, renders_per_sim=n, negative_share=negative_share,
+                 viewpoints=viewpoints, frame_stride=frame_stride)
     fixed = dict((".".join(k), v) for k, v in map(parse_override, overrides))
     for sim_dir in sim_dirs:
         SimulationRecord.open(_dir(sim_dir))
     render_simulation = stage("pourgen.render.sequence", "render_simulation")
     for sim_dir in sim_dirs:
         paths = render_simulation(_dir(sim_dir), _dir(out_dir), n=n, seed=seed, overrides=fixed,
-                                  width=width, height=height, negative_share=negative_share)
+                                  width=width, height=height, negative_share=negative_share,
+                                  viewpoints=viewpoints, frame_stride=frame_stride)
         click.echo(f"rendered {len(paths)} sequence(s) of {sim_dir} -> {out_dir}")
 
 
