@@ -208,9 +208,10 @@ class _Run:
                               upsample=self.preset.surface_upsample)
 
 
-def _fingerprint(sim_id: str, variant: dict, preset: Preset, frames: int, fps: int, arch: str) -> str:
+def _fingerprint(sim_id: str, variant: dict, preset: Preset, frames: int, fps: int, arch: str,
+                 shape: tuple[int, int, int]) -> str:
     return json.dumps({"sim_id": sim_id, "variant": variant, "preset": asdict(preset), "frames": frames,
-                       "fps": fps, "arch": arch, "version": __version__}, sort_keys=True)
+                       "fps": fps, "arch": arch, "shape": list(shape), "version": __version__}, sort_keys=True)
 
 
 def _save_checkpoint(path: Path, run: _Run, frame: int, rows: list, v0: float, wall_s: float,
@@ -259,6 +260,7 @@ def simulate_variant(
     fps: int = 30,
     pourer: str | None = None,
     target: str | None = None,
+    min_cells: tuple[int, int, int] | None = None,
 ) -> Path:
     """Simulate a variant into ``out_dir/<sim_id>/`` and return that folder.
 
@@ -267,7 +269,9 @@ def simulate_variant(
     (default 15, the authors' length); frames = round(duration_s * fps), frame k at k / fps.
     arch: taichi backend ("auto", "cpu", "cuda", "vulkan"). checkpoint_every: frames
     between checkpoints (0: none). pourer, target: a mesh file (or built-in name) to use
-    instead of the variant's; the sim_id then names the file stems.
+    instead of the variant's; the sim_id then names the file stems. min_cells: a least
+    grid shape (the solver compiles its kernels once per shape, so runs that share one
+    in a process start faster).
     A complete record is returned as it is; an incomplete one resumes from its checkpoint
     if that matches these settings, and is started afresh otherwise.
     """
@@ -291,11 +295,11 @@ def simulate_variant(
     if is_complete(record_dir):
         return record_dir
 
-    scene = build_scene(variant, spec.dx_m, pourer=pourer_c, target=target_c)
+    scene = build_scene(variant, spec.dx_m, pourer=pourer_c, target=target_c, min_cells=min_cells)
     run = _Run(scene, spec, fps, arch)
     variant_meta = dict(variant.as_dict(), pourer=pourer_c.kind, target=target_c.kind,
                         pourer_source=str(pourer or variant.pourer), target_source=str(target or variant.target))
-    fingerprint = _fingerprint(sim_id, variant_meta, spec, frames, fps, run.solver.arch)
+    fingerprint = _fingerprint(sim_id, variant_meta, spec, frames, fps, run.solver.arch, scene.shape)
     ckpt_path = record_dir / CHECKPOINT_DIR / CHECKPOINT_NAME
     saved = _load_checkpoint(ckpt_path, fingerprint)
     started = time.perf_counter()

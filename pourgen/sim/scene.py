@@ -111,8 +111,13 @@ def build_scene(
     dx_m: float,
     pourer: Container | None = None,
     target: Container | None = None,
+    min_cells: tuple[int, int, int] | None = None,
 ) -> PourScene:
-    """Lay out ``variant`` on a grid of cell edge dx_m (containers default to its built-ins)."""
+    """Lay out ``variant`` on a grid of cell edge dx_m (containers default to its built-ins).
+
+    min_cells: grow the domain to at least this many cells per axis (about its centre in
+    x and y, upward in z), e.g. to give several scenes one grid shape.
+    """
     pourer = pourer or load_container(variant.pourer, "pourer")
     target = target or load_container(variant.target, "target")
     trajectory = get_trajectory(variant.trajectory)
@@ -132,6 +137,8 @@ def build_scene(
     lo, hi = lo - margin, hi + margin
     lo[2] = 0.0  # the domain's floor is the table
     cells = np.ceil((hi - lo) / dx_m - 1e-9)
+    if min_cells is not None:
+        cells = np.maximum(cells, np.asarray(min_cells, dtype=np.float64))
     centre = 0.5 * (lo + hi)
     lo_snapped = centre - 0.5 * cells * dx_m
     lo_snapped[2] = 0.0
