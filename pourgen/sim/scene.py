@@ -20,7 +20,7 @@ from pourgen.sim.trajectories import PourMotion, get_trajectory, tilt_pose
 from pourgen.variants import Variant
 
 CLEARANCE_M = 0.015  # gap between the target's top and the upright pourer's base
-PIVOT_INSET = 0.35  # lip edge this fraction of the target's inner radius in from its rim
+PIVOT_INSET = 0.5  # lip edge this fraction of the target's inner radius in from its rim
 TABLE_MARGIN_M = 0.02  # table around the target's footprint, for spilled liquid
 MARGIN_CELLS = 2  # free cells between anything and the domain's walls (not below)
 SPILL_LAYER_CELLS = 2.5  # liquid this close to the table, outside the containers, is spilled
