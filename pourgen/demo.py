@@ -14,6 +14,7 @@ from pourgen.cli import main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "out" / "demo"
+DEMO_TRAINING = {"optim.crop_steps": 30, "optim.full_steps": 60, "optim.checkpoint_every": 30}
 
 
 def _run(*args: str) -> None:
@@ -33,7 +34,8 @@ def main() -> None:
     from pourgen.cli import stage
 
     compare = stage("train.compare", "run_comparison")
-    compare(dataset, OUT / "train", ROOT / "train" / "configs" / "smoke.toml")
+    # The smoke config cut further so the demo stays a few minutes: a look, not a result.
+    compare(dataset, OUT / "train", ROOT / "train" / "configs" / "smoke.toml", overrides=DEMO_TRAINING)
     print(f"\ndemo finished in {time.perf_counter() - start:.0f} s. Look at:")
     print(f"  {dataset}/renders/*/preview.mp4   rgb beside labels")
     print(f"  {dataset}/thumbnails.png           a thumbnail grid of the dataset")
@@ -41,7 +43,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    from pourgen.errors import UserError
+
     try:
         main()
-    except SystemExit as exc:
-        sys.exit(exc.code)
+    except UserError as exc:
+        print(f"pourgen: error: {exc}", file=sys.stderr)
+        sys.exit(2)
