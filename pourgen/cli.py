@@ -194,7 +194,8 @@ def dataset_stats(dataset_dir, thumbnails) -> None:
 @click.option("--dataset", "dataset_dir", required=True, help="Dataset folder (with index.jsonl).")
 @click.option("--model", type=click.Choice(["cnn", "mfcnn", "lstm"]), required=True)
 @click.option("--task", type=click.Choice(["detection", "tracking"]), required=True)
-@click.option("--config", "config_path", default=None, help="Training config (train/configs/*.toml).")
+@click.option("--config", "config_path", default="smoke", show_default=True,
+              help="Training config: a TOML path or a shipped name (smoke, paper_detection, paper_tracking).")
 @click.option("-o", "--out", "out_dir", required=True, help="Run folder: checkpoints, logs.")
 @click.option("--resume", is_flag=True, help="Continue from the run folder's last checkpoint.")
 @set_option
@@ -213,7 +214,7 @@ def train(dataset_dir, model, task, config_path, out_dir, resume, overrides) -> 
 @click.argument("checkpoints", nargs=-1, required=True, metavar="CHECKPOINT...")
 @click.option("--dataset", "dataset_dir", required=True, help="Dataset folder (with index.jsonl).")
 @click.option("-o", "--out", "out_dir", required=True, help="Folder for PR curves, figures, metrics.json.")
-@click.option("--slack", "slack_max", type=int, default=10, show_default=True, help="Largest slack in pixels.")
+@click.option("--slack", "slack_max", type=int, default=5, show_default=True, help="Largest slack in pixels.")
 def evaluate(checkpoints, dataset_dir, out_dir, slack_max) -> None:
     """Precision-recall with 0..k pixels of slack, per network, with plots."""
     run_evaluation = stage("train.evaluate", "evaluate")
