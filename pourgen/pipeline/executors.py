@@ -40,6 +40,8 @@ class Outcome:
 
 
 OnDone = Callable[[Job, float], None]
+# Worker exit codes of failures a retry would repeat (see pourgen.pipeline.worker).
+NO_RETRY_CODES = (2, 3)
 
 
 def _log_name(key: str) -> str:
@@ -98,10 +100,10 @@ class _Scheduler:
         self.finished.add(job.key)
         self.outcome.done.append(job.key)
 
-    def errored(self, job: Job, error: str, log: str | None) -> bool:
+    def errored(self, job: Job, error: str, log: str | None, retryable: bool = True) -> bool:
         """Record a failed attempt; True when the job should be tried again."""
         n = self.attempts[job.key] = self.attempts.get(job.key, 0) + 1
-        if n <= self.retries:
+        if retryable and n <= self.retries:
             self.waiting.insert(0, job.key)
             return True
         self.outcome.failed[job.key] = Failure(job.key, error, log, n)
@@ -138,7 +140,7 @@ class LocalExecutor:
                         why = _tail(log, offset) or f"worker exited with code {proc.returncode}"
                         if proc.returncode < 0:
                             why = f"worker killed by signal {-proc.returncode}; {why}"
-                        sched.errored(job, why, str(log))
+                        sched.errored(job, why, str(log), retryable=proc.returncode not in NO_RETRY_CODES)
                 time.sleep(0.02)
         finally:
             for proc, *_ in running.values():
@@ -177,13 +179,13 @@ class RayExecutor:
                 running[submit(dataset_dir, job)] = (job, time.perf_counter())
             if not running:
                 continue
-            ref, error = wait_one(list(running))
+            ref, error, retryable = wait_one(list(running))
             job, started = running.pop(ref)
             if error is None and is_done(dataset_dir, job):
                 sched.succeeded(job)
                 on_done(job, time.perf_counter() - started)
             else:
-                sched.errored(job, error or "task returned without a complete record", None)
+                sched.errored(job, error or "task returned without a complete record", None, retryable)
         return sched.outcome
 
 

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from pourgen.errors import UserError
 from pourgen.records import read_meta
 
 
@@ -22,6 +23,8 @@ def run_job(dataset_dir: str | Path, job: dict[str, Any]) -> dict[str, Any]:
         mode = os.environ.get("POURGEN_FAIL_MODE", "raise")
         if mode == "crash":
             os._exit(9)
+        if mode == "user":
+            raise UserError(f"injected bad input in {job['key']}")
         raise RuntimeError(f"injected failure in {job['key']}")
     params = job["params"]
     if job["kind"] == "simulate":

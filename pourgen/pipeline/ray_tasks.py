@@ -34,14 +34,18 @@ def submit(dataset_dir: Path, job: Job):
     return _run.options(num_cpus=job.num_cpus, num_gpus=job.num_gpus).remote(str(dataset_dir), job.as_dict())
 
 
-def wait_one(refs: list) -> tuple[object, str | None]:
-    """The first finished task and its error message (None on success)."""
+def wait_one(refs: list) -> tuple[object, str | None, bool]:
+    """The first finished task, its error message (None on success) and whether a retry can help."""
+    from pourgen.pipeline.worker import is_deterministic_failure
+
     (ref,), _ = ray.wait(refs, num_returns=1)
     try:
         ray.get(ref)
     except ray.exceptions.RayTaskError as exc:
         cause = exc.cause if getattr(exc, "cause", None) else exc
-        return ref, f"{type(cause).__name__}: {str(cause).strip().splitlines()[-1] if str(cause).strip() else ''}"
+        text = str(cause).strip()
+        return ref, f"{type(cause).__name__}: {text.splitlines()[-1] if text else ''}", \
+            not is_deterministic_failure(cause)
     except ray.exceptions.RayError as exc:
-        return ref, f"{type(exc).__name__}: worker lost"
-    return ref, None
+        return ref, f"{type(exc).__name__}: worker lost", True
+    return ref, None, True

@@ -124,16 +124,15 @@ def seeded(reference: Path, out: Path) -> Path:
 def test_failing_job_is_retried_then_reported(reference, tmp_path):
     out = seeded(reference, tmp_path / "ds")
     bad = "render:cup-bowl-f60-slow-r0001"
-    for mode in ("raise", "crash"):
+    for mode, attempts, words in (("raise", 2, "injected failure"), ("crash", 2, "exited with code 9"),
+                                  ("user", 1, "injected bad input")):
         result = generate(tiny_config(tmp_path), out, "--retries", "1",
                           env={"POURGEN_FAIL_JOB": bad, "POURGEN_FAIL_MODE": mode})
         assert result.returncode == 1, result.stdout + result.stderr
         line = next(line for line in result.stdout.splitlines() if line.startswith("FAILED"))
-        assert bad in line and "after 2 attempt(s)" in line and "log:" in line
-        if mode == "raise":
-            assert "injected failure" in line
-        else:
-            assert "exited with code 9" in line
+        # A retry that would repeat the failure (bad input) is not made.
+        assert bad in line and f"after {attempts} attempt(s)" in line and "log:" in line
+        assert words in line
         ids = [json.loads(x)["render_id"] for x in (out / "index.jsonl").read_text().splitlines()]
         assert len(ids) == 2 and "cup-bowl-f60-slow-r0001" not in ids, "the rest completed"
     result = generate(tiny_config(tmp_path), out)

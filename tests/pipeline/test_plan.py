@@ -54,3 +54,6 @@ def test_scheduler_orders_retries_and_propagates_failure(tmp_path):
     assert failed[bad.key].attempts == 2 and failed[bad.key].error == "boom"
     dependents = [k for k, f in failed.items() if f.error.startswith("not run")]
     assert len(dependents) == 2 and not sched.busy
+    last = rest[0]
+    assert sched.errored(last, "bad input", "log", retryable=False) is False, "no retry for a repeatable failure"
+    assert failed[last.key].attempts == 1
