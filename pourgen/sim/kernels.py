@@ -76,6 +76,18 @@ def moments(fv):
 
 
 @ti.func
+def neighbour_mean(rho_sum, u_sum, count):
+    """Mean density and velocity of ``count`` neighbours (rest at unit density if none):
+    the state a cell that newly holds liquid starts from."""
+    rho_n = 1.0
+    u_n = ti.Vector([0.0, 0.0, 0.0])
+    if count > 0:
+        rho_n = rho_sum / count
+        u_n = u_sum / count
+    return rho_n, u_n
+
+
+@ti.func
 def fluid_velocity(fv, g):
     """Density and velocity of post-collision distributions under gravity g (along -z).
 
@@ -329,11 +341,7 @@ def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.t
                         rs += r
                         us += un
                         cnt += 1
-                rho_n = 1.0
-                u_n = ti.Vector([0.0, 0.0, 0.0])
-                if cnt > 0:
-                    rho_n = rs / cnt
-                    u_n = us / cnt
+                rho_n, u_n = neighbour_mean(rs, us, cnt)
                 f[buf, i, j, k] = feq(rho_n, u_n)
                 rho[i, j, k] = rho_n
             elif fl == L.IG:
@@ -514,11 +522,7 @@ def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 obst[i, j, k] = ti.u8(OBST_NONE)
                 wall_u[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
                 if cnt > 0 or m != 0.0:
-                    rho_n = 1.0
-                    u_n = ti.Vector([0.0, 0.0, 0.0])
-                    if cnt > 0:
-                        rho_n = rs / cnt
-                        u_n = us / cnt
+                    rho_n, u_n = neighbour_mean(rs, us, cnt)
                     f[buf, i, j, k] = feq(rho_n, u_n)
                     rho[i, j, k] = rho_n
                     flag[i, j, k] = ti.u8(L.INTERFACE)
