@@ -322,9 +322,17 @@ def surface_1(flag: U8, periodic: ti.template()):
 
 @ti.kernel
 def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template()):
-    """New interface cells: equilibrium of the neighbours' mean density and velocity.
-    Fluid next to a cell becoming gas -> interface (scattered from those cells; the
-    neighbour averages read the fluid/interface bits, the same before and after)."""
+    """New interface cells: equilibrium of the neighbours' mean velocity at the
+    atmospheric density (a new interface cell lies at the free surface, where the
+    pressure is the gas pressure). Fluid next to a cell becoming gas -> interface
+    (scattered from those cells; the neighbour averages read the fluid/interface bits,
+    the same before and after).
+
+    Taking the neighbours' mean density instead (Koerner et al.) lets a film one or two
+    cells thick on a wall flicker between interface and gas with a growing density
+    swing: each rebirth copied the swing of the cell it grew from, and the atmospheric
+    reconstruction turned rho into about 2 - rho the step after (a 6.4 mm mug pour blew
+    up at 7.4 s that way)."""
     n = interior(flag)
     for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
         for k in range(1, n[2] + 1):
@@ -341,9 +349,9 @@ def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.t
                         rs += r
                         us += un
                         cnt += 1
-                rho_n, u_n = neighbour_mean(rs, us, cnt)
-                f[buf, i, j, k] = feq(rho_n, u_n)
-                rho[i, j, k] = rho_n
+                _, u_n = neighbour_mean(rs, us, cnt)
+                f[buf, i, j, k] = feq(1.0, u_n)
+                rho[i, j, k] = 1.0
             elif fl == L.IG:
                 for q in ti.static(range(1, 19)):
                     a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)

@@ -14,8 +14,9 @@ Method (Koerner et al. 2005; Thuerey 2007; the kernel split follows Lehmann's Fl
   and lonely ones (no gas neighbour / no fluid neighbour and almost empty), are flagged.
 * ``surface_1``: gas cells next to a cell becoming fluid become interface; interface
   cells about to empty next to one stay interface.
-* ``surface_2``: new interface cells get the equilibrium of their neighbours' mean density
-  and velocity; fluid cells next to a cell becoming gas become interface.
+* ``surface_2``: new interface cells get the equilibrium of their neighbours' mean
+  velocity at the atmospheric density (they lie at the free surface); fluid cells next
+  to a cell becoming gas become interface.
 * ``surface_3``: conversions are applied; mass beyond [0, rho] (all of it for cells
   becoming gas) is split evenly among the fluid/interface neighbours, who gather it in the
   next ``stream_collide``; with no such neighbour it stays in the cell. Total mass is
