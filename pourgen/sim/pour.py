@@ -272,7 +272,8 @@ def simulate_variant(
     instead of the variant's; the sim_id then names the file stems. min_cells: a least
     grid shape (the solver compiles its kernels once per shape, so runs that share one
     in a process start faster).
-    A complete record is returned as it is; an incomplete one resumes from its checkpoint
+    A complete record made with these settings is returned as it is (one made with other
+    settings is a UserError, and is kept); an incomplete one resumes from its checkpoint
     if that matches these settings, and is started afresh otherwise.
     """
     from pourgen.geometry import load_container
@@ -293,6 +294,7 @@ def simulate_variant(
     sim_id = make_variant_id(pourer_c.kind, target_c.kind, variant.fill, variant.trajectory)
     record_dir = Path(out_dir) / sim_id
     if is_complete(record_dir):
+        _check_same_settings(record_dir, spec, frames, fps, pourer or variant.pourer, target or variant.target)
         return record_dir
 
     scene = build_scene(variant, spec.dx_m, pourer=pourer_c, target=target_c, min_cells=min_cells)
@@ -370,6 +372,24 @@ def simulate_variant(
     write_meta(record_dir, meta)
     shutil.rmtree(record_dir / CHECKPOINT_DIR, ignore_errors=True)
     return record_dir
+
+
+def _check_same_settings(record_dir: Path, spec: Preset, frames: int, fps: int, pourer_source: str,
+                         target_source: str) -> None:
+    """A UserError when the complete record at ``record_dir`` was simulated with other
+    settings than these (it is kept: another output folder, or deleting it, reruns)."""
+    from pourgen.records import read_meta
+
+    meta = read_meta(record_dir)
+    asked = {"preset_settings": asdict(spec), "frames": frames, "fps": fps,
+             "variant.pourer_source": str(pourer_source), "variant.target_source": str(target_source)}
+    have = {"preset_settings": meta.get("preset_settings"), "frames": meta.get("frames"), "fps": meta.get("fps"),
+            "variant.pourer_source": meta.get("variant", {}).get("pourer_source"),
+            "variant.target_source": meta.get("variant", {}).get("target_source")}
+    for key, want in asked.items():
+        if have[key] != want:
+            raise UserError(f"{record_dir} holds a simulation with {key} = {have[key]!r}, not {want!r}: "
+                            "write to another folder or delete it to simulate again")
 
 
 def _write_containers(record_dir: Path, scene: PourScene, frames: int, fps: int) -> None:

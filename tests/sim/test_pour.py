@@ -86,6 +86,19 @@ def test_complete_record_is_skipped(tmp_path):
     assert again == path and (path / "meta.json").stat().st_mtime_ns == stamp
 
 
+def test_complete_record_with_other_settings_is_refused_and_kept(tmp_path):
+    path = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
+                            arch="cpu", progress=False)
+    before = {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()}
+    with pytest.raises(UserError, match="frames = 1, not 2"):
+        simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=2 / 30,
+                         arch="cpu", progress=False)
+    with pytest.raises(UserError, match="preset_settings"):
+        simulate_variant("cup-bowl-f30-partial", tmp_path, preset="test", duration_s=1 / 30,
+                         arch="cpu", progress=False)
+    assert {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()} == before
+
+
 def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
     kwargs = dict(preset=TINY, duration_s=0.5, arch="cpu", checkpoint_every=5, progress=False)
     whole = simulate_variant("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
@@ -169,3 +182,21 @@ def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
     onset_tilt = 9.0 * left[0]["t_s"]  # the slow pour tilts at 9 deg/s
     assert abs(onset_tilt - analytic) < spill_tol_deg, (onset_tilt, analytic)
     assert rows[-1]["target_m3"] > 0.05 * v0
+
+
+@pytest.mark.slow
+def test_mug_partial_pour_survives_the_turn_back(tmp_path):
+    """The 60 %-full mug, partial pour, on the quick grid through the start of the return
+    (t = 7.0 s) to 7.6 s: as the mug turned back, a film on its wall once flickered
+    between interface and gas until the density blew up (at 7.38 s). It must run through,
+    keep the four volumes summing to the initial one, and hold most liquid in the bowl."""
+    path = simulate_variant("mug-bowl-f60-partial", tmp_path, preset="quick", duration_s=7.6,
+                            arch="cpu", checkpoint_every=0, progress=False)
+    meta = json.loads((path / "meta.json").read_text())
+    rows = _volumes(path)
+    v0 = meta["initial_volume_m3"]
+    assert len(rows) == 228
+    for row in rows:
+        total = row["pourer_m3"] + row["target_m3"] + row["flight_m3"] + row["spilled_m3"]
+        assert total == pytest.approx(v0, rel=1e-4), row
+    assert rows[-1]["target_m3"] > 0.5 * v0
