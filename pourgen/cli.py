@@ -15,7 +15,7 @@ from pathlib import Path
 import click
 
 from pourgen import __version__
-from pourgen.errors import StageUnavailable, UserError
+from pourgen.errors import SimulationBlowUp, StageUnavailable, UserError
 
 # Which extra installs the third-party modules a stage needs.
 _EXTRAS = {"taichi": "sim", "skimage": "sim", "trimesh": "sim", "scipy": "sim", "moderngl": "render",
@@ -167,10 +167,14 @@ def generate(config, out_dir, executor, address, workers, retries, overrides) ->
     summary = generate_dataset(cfg, _dir(out_dir), executor=executor, address=address,
                                workers=workers, retries=retries)
     click.echo(summary.report())
-    full = [f for f in summary.failed if "disk full" in f.error or "No space left" in f.error]
+    full = [f for f in summary.failed if f.kind == "disk-full"]
     if full:
         raise UserError(f"disk full: {len(full)} job(s) could not write; complete records are kept, "
                         "free space and rerun to finish")
+    refused = [f for f in summary.failed if f.kind == "bad-input"]
+    if refused:
+        first = refused[0].error.removeprefix("pourgen: error: ")
+        raise UserError(f"{len(refused)} job(s) refused their input, first {refused[0].key}: {first}")
     if summary.failed:
         sys.exit(1)
 
@@ -266,7 +270,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI, turning bad input into one line and exit code 2."""
     try:
         cli.main(args=argv, prog_name="pourgen", standalone_mode=False)
-    except UserError as exc:
+    except (UserError, SimulationBlowUp) as exc:
         click.echo(f"pourgen: error: {exc}", err=True)
         sys.exit(exc.exit_code)
     except click.exceptions.Exit as exc:

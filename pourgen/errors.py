@@ -2,7 +2,9 @@
 
 A :class:`UserError` is bad input: a wrong config key, a missing file, an impossible
 parameter, a corrupt record, a full disk. The CLI prints its message as one line and
-exits with code 2, without a traceback. Everything else is a bug and keeps its traceback.
+exits with code 2, without a traceback. A :class:`SimulationBlowUp` is a simulation that
+became unstable: one line too, exit code 3 (rerunning the same inputs repeats it).
+Everything else is a bug and keeps its traceback.
 """
 
 
@@ -14,3 +16,9 @@ class UserError(Exception):
 
 class StageUnavailable(UserError):
     """A stage whose optional dependencies are not installed."""
+
+
+class SimulationBlowUp(RuntimeError):
+    """The simulation produced NaN, an impossible density, or runaway mass (exit code 3)."""
+
+    exit_code = 3

@@ -51,6 +51,22 @@ def test_bad_input_is_one_line_exit_2(run_cli, tmp_path, args, words):
     assert not (tmp_path / "OUT").exists(), "nothing written on bad input"
 
 
+def test_simulation_blow_up_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
+    from pourgen import cli
+    from pourgen.errors import SimulationBlowUp
+    from pourgen.sim import pour
+
+    def blow_up(variant_id, out_dir, **kwargs):
+        raise SimulationBlowUp(f"{variant_id}, frame 12: simulation blew up at step 1200")
+
+    monkeypatch.setattr(pour, "simulate_variant", blow_up)
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["simulate", "cup-bowl-f60-slow", "-o", str(tmp_path / "out")])
+    assert exit_info.value.code == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["pourgen: error: cup-bowl-f60-slow, frame 12: simulation blew up at step 1200"]
+
+
 def test_generate_rejects_bad_config_before_work(run_cli, tmp_path):
     config = tmp_path / "bad.toml"
     config.write_text('variants = ["all"]\n[render]\nwidht = 300\n')

@@ -23,14 +23,20 @@ from pathlib import Path
 from typing import Callable
 
 from pourgen.pipeline.plan import Job, is_done
+from pourgen.pipeline.worker import KIND_BY_EXIT, NO_RETRY_KINDS
 
 
 @dataclass
 class Failure:
+    """A job that did not complete: its last error line, log, attempts, and the kind of
+    failure (:data:`pourgen.pipeline.worker.EXIT_CODES`, or "not-run" when a job it
+    depends on failed)."""
+
     key: str
     error: str
     log: str | None
     attempts: int
+    kind: str = "error"
 
 
 @dataclass
@@ -40,8 +46,6 @@ class Outcome:
 
 
 OnDone = Callable[[Job, float], None]
-# Worker exit codes of failures a retry would repeat (see pourgen.pipeline.worker).
-NO_RETRY_CODES = (2, 3)
 
 
 def _log_name(key: str) -> str:
@@ -90,7 +94,7 @@ class _Scheduler:
             bad = [d for d in job.deps if d in self.outcome.failed]
             if bad:
                 self.waiting.remove(key)
-                self.outcome.failed[key] = Failure(key, f"not run: {bad[0]} failed", None, 0)
+                self.outcome.failed[key] = Failure(key, f"not run: {bad[0]} failed", None, 0, "not-run")
             elif all(d in self.finished or d not in self.jobs for d in job.deps):
                 self.waiting.remove(key)
                 out.append(job)
@@ -100,13 +104,14 @@ class _Scheduler:
         self.finished.add(job.key)
         self.outcome.done.append(job.key)
 
-    def errored(self, job: Job, error: str, log: str | None, retryable: bool = True) -> bool:
-        """Record a failed attempt; True when the job should be tried again."""
+    def errored(self, job: Job, error: str, log: str | None, kind: str = "error") -> bool:
+        """Record a failed attempt of this kind; True when the job should be tried again
+        (never for a failure that a retry would repeat)."""
         n = self.attempts[job.key] = self.attempts.get(job.key, 0) + 1
-        if retryable and n <= self.retries:
+        if kind not in NO_RETRY_KINDS and n <= self.retries:
             self.waiting.insert(0, job.key)
             return True
-        self.outcome.failed[job.key] = Failure(job.key, error, log, n)
+        self.outcome.failed[job.key] = Failure(job.key, error, log, n, kind)
         return False
 
     @property
@@ -140,7 +145,7 @@ class LocalExecutor:
                         why = _tail(log, offset) or f"worker exited with code {proc.returncode}"
                         if proc.returncode < 0:
                             why = f"worker killed by signal {-proc.returncode}; {why}"
-                        sched.errored(job, why, str(log), retryable=proc.returncode not in NO_RETRY_CODES)
+                        sched.errored(job, why, str(log), KIND_BY_EXIT.get(proc.returncode, "error"))
                 time.sleep(0.02)
         finally:
             for proc, *_ in running.values():
@@ -179,13 +184,13 @@ class RayExecutor:
                 running[submit(dataset_dir, job)] = (job, time.perf_counter())
             if not running:
                 continue
-            ref, error, retryable = wait_one(list(running))
+            ref, error, kind = wait_one(list(running))
             job, started = running.pop(ref)
             if error is None and is_done(dataset_dir, job):
                 sched.succeeded(job)
                 on_done(job, time.perf_counter() - started)
             else:
-                sched.errored(job, error or "task returned without a complete record", None, retryable)
+                sched.errored(job, error or "task returned without a complete record", None, kind)
         return sched.outcome
 
 

@@ -34,9 +34,10 @@ def submit(dataset_dir: Path, job: Job):
     return _run.options(num_cpus=job.num_cpus, num_gpus=job.num_gpus).remote(str(dataset_dir), job.as_dict())
 
 
-def wait_one(refs: list) -> tuple[object, str | None, bool]:
-    """The first finished task, its error message (None on success) and whether a retry can help."""
-    from pourgen.pipeline.worker import is_deterministic_failure
+def wait_one(refs: list) -> tuple[object, str | None, str]:
+    """The first finished task, its error message (None on success) and the failure's kind
+    (:func:`pourgen.pipeline.worker.failure_kind`; "error" when the worker was lost)."""
+    from pourgen.pipeline.worker import failure_kind
 
     (ref,), _ = ray.wait(refs, num_returns=1)
     try:
@@ -45,7 +46,7 @@ def wait_one(refs: list) -> tuple[object, str | None, bool]:
         cause = exc.cause if getattr(exc, "cause", None) else exc
         text = str(cause).strip()
         return ref, f"{type(cause).__name__}: {text.splitlines()[-1] if text else ''}", \
-            not is_deterministic_failure(cause)
+            failure_kind(cause)
     except ray.exceptions.RayError as exc:
-        return ref, f"{type(exc).__name__}: worker lost", True
-    return ref, None, True
+        return ref, f"{type(exc).__name__}: worker lost", "error"
+    return ref, None, "error"

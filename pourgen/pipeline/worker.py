@@ -1,9 +1,11 @@
 """A worker process for one job: ``python -m pourgen.pipeline.worker DATASET`` with the
 job's JSON on stdin. Exit 0 when the job's record is complete; its log is the output.
 
-Exit codes tell the executor whether a retry can help: 1 (an unexpected error) or a
-crash may be transient and is retried; 2 (bad input, a full disk) and 3 (a simulation
-that blew up, which does so again with the same inputs) are not.
+The exit code names the kind of failure (:data:`EXIT_CODES`), which tells the executor
+whether a retry can help: an unexpected error (1) or a crash may be transient and is
+retried; bad input (2), a simulation that blew up (3, it does so again with the same
+inputs) and a full disk (4) are not. ``pourgen generate`` reports bad input and a full
+disk, the user's to fix, as a one-line error with exit code 2.
 """
 
 from __future__ import annotations
@@ -13,8 +15,14 @@ import json
 import sys
 import traceback
 
-from pourgen.errors import UserError
+from pourgen.errors import SimulationBlowUp, UserError
 from pourgen.pipeline.jobs import run_job
+
+#: worker exit code per failure kind
+EXIT_CODES = {"error": 1, "bad-input": 2, "blow-up": 3, "disk-full": 4}
+KIND_BY_EXIT = {code: kind for kind, code in EXIT_CODES.items()}
+#: failures that the same job would repeat
+NO_RETRY_KINDS = ("bad-input", "blow-up", "disk-full")
 
 
 def main() -> int:
@@ -22,27 +30,27 @@ def main() -> int:
     job = json.loads(sys.stdin.read())
     try:
         run_job(dataset_dir, job)
-    except UserError as exc:
-        print(f"pourgen: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        if exc.errno == errno.ENOSPC:
-            print(f"pourgen: error: disk full while writing {exc.filename or dataset_dir}", file=sys.stderr)
-            return 2
-        traceback.print_exc()
-        return 1
     except Exception as exc:
-        traceback.print_exc()
-        return 3 if is_deterministic_failure(exc) else 1
+        kind = failure_kind(exc)
+        if kind == "bad-input":
+            print(f"pourgen: error: {exc}", file=sys.stderr)
+        elif kind == "disk-full":
+            print(f"pourgen: error: disk full while writing {exc.filename or dataset_dir}", file=sys.stderr)
+        else:
+            traceback.print_exc()
+        return EXIT_CODES[kind]
     return 0
 
 
-def is_deterministic_failure(exc: BaseException) -> bool:
-    """True for failures that the same job would repeat: bad input or a solver blow-up."""
+def failure_kind(exc: BaseException) -> str:
+    """"bad-input", "disk-full", "blow-up" (a solver blow-up) or "error" (anything else)."""
     if isinstance(exc, UserError):
-        return True
-    solver = sys.modules.get("pourgen.sim.solver")
-    return solver is not None and isinstance(exc, solver.SimulationBlowUp)
+        return "bad-input"
+    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+        return "disk-full"
+    if isinstance(exc, SimulationBlowUp):
+        return "blow-up"
+    return "error"
 
 
 if __name__ == "__main__":

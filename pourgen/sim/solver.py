@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pourgen.errors import UserError
+from pourgen.errors import SimulationBlowUp, UserError
 from pourgen.sim import lattice as L
 from pourgen.sim.voxelize import BodyGrid, body_grid, occupancy_at_pose
 from pourgen.units import Units
@@ -61,12 +61,9 @@ MASS_RUNAWAY = 0.05
 #: every this many steps the mass is summed (float64) to catch a runaway.
 MASS_CHECK_EVERY = 64
 _FIRST_MOVING = 2
+__all__ = ["FreeSurfaceLBM", "SimulationBlowUp", "ensure_taichi"]
 _STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
                "mass0", "shape")
-
-
-class SimulationBlowUp(RuntimeError):
-    """The simulation produced NaN, an impossible density, or runaway mass."""
 
 
 def ensure_taichi(arch: str = "auto") -> str:

@@ -124,11 +124,14 @@ def seeded(reference: Path, out: Path) -> Path:
 def test_failing_job_is_retried_then_reported(reference, tmp_path):
     out = seeded(reference, tmp_path / "ds")
     bad = "render:cup-bowl-f60-slow-r0001"
-    for mode, attempts, words in (("raise", 2, "injected failure"), ("crash", 2, "exited with code 9"),
-                                  ("user", 1, "injected bad input")):
+    for mode, attempts, words, code in (("raise", 2, "injected failure", 1), ("crash", 2, "exited with code 9", 1),
+                                        ("user", 1, "injected bad input", 2)):
         result = generate(tiny_config(tmp_path), out, "--retries", "1",
                           env={"POURGEN_FAIL_JOB": bad, "POURGEN_FAIL_MODE": mode})
-        assert result.returncode == 1, result.stdout + result.stderr
+        assert result.returncode == code, result.stdout + result.stderr
+        if code == 2:  # bad input inside a job: a one-line error naming the job and the problem
+            last = result.stderr.strip().splitlines()[-1]
+            assert last.startswith("pourgen: error: 1 job(s) refused") and bad in last and words in last, last
         line = next(line for line in result.stdout.splitlines() if line.startswith("FAILED"))
         # A retry that would repeat the failure (bad input) is not made.
         assert bad in line and f"after {attempts} attempt(s)" in line and "log:" in line

@@ -55,5 +55,5 @@ def test_scheduler_orders_retries_and_propagates_failure(tmp_path):
     dependents = [k for k, f in failed.items() if f.error.startswith("not run")]
     assert len(dependents) == 2 and not sched.busy
     last = rest[0]
-    assert sched.errored(last, "bad input", "log", retryable=False) is False, "no retry for a repeatable failure"
+    assert sched.errored(last, "bad input", "log", kind="bad-input") is False, "no retry for a repeatable failure"
     assert failed[last.key].attempts == 1
