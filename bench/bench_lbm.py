@@ -80,7 +80,10 @@ def main() -> None:
     parser.add_argument("--arch", default="cpu", choices=["auto", "cpu", "cuda", "vulkan"])
     parser.add_argument("--n", type=int, default=128, help="cells per side")
     parser.add_argument("--seconds", type=float, default=8.0, help="timing per kernel")
+    parser.add_argument("--loop", default="auto", choices=["auto", "columns", "cells"],
+                        help="threads per (i, j) column or per cell (auto: columns on the CPU)")
     args = parser.parse_args(rest)
+    loop3d = {"auto": None, "columns": False, "cells": True}[args.loop]
 
     import taichi as ti
 
@@ -94,7 +97,7 @@ def main() -> None:
     n = args.n
     side = 0.2
     units = Units.from_resolution((side, side, side), n, max_speed_m_s=1.0)
-    plain = FreeSurfaceLBM(units, arch=arch, free_surface=False)
+    plain = FreeSurfaceLBM(units, arch=arch, free_surface=False, loop3d=loop3d)
     plain_rate, plain_cpu = mlups(ti, plain, args.seconds)
     del plain
     roof_plain = bw * 1e9 / PLAIN_BYTES / 1e6
@@ -102,7 +105,7 @@ def main() -> None:
           f"{plain_rate / roof_plain:.0%} of the roofline ({roof_plain:.0f} MLUPS at "
           f"{PLAIN_BYTES} B/cell); {plain_cpu:.1f} MLUP per CPU-second", flush=True)
 
-    fs = FreeSurfaceLBM(units, arch=arch)
+    fs = FreeSurfaceLBM(units, arch=arch, loop3d=loop3d)
     fs.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
     fs.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
     fs_rate, fs_cpu = mlups(ti, fs, args.seconds)
@@ -113,7 +116,7 @@ def main() -> None:
           f"{FREE_SURFACE_BYTES} B/cell), {fs_rate / plain_rate:.2f} x plain; "
           f"{fs_cpu:.1f} MLUP per CPU-second", flush=True)
 
-    where = f"{arch}, {n}^3"
+    where = f"{arch}, {n}^3, a thread per {'cell' if fs.loop3d else 'column'}"
     record(results, {
         "memory_bandwidth_gb_s": (bw, "GB/s", f"taichi triad on 3 x 256 MB float32 ({arch})"),
         "lbm_plain_mlups": (plain_rate, "MLUPS", f"plain D3Q19 TRT stream-collide, {where}"),

@@ -10,6 +10,11 @@ wrap).
 Each kernel writes only its own cell, and reads only neighbour values the kernel does not
 change, or flag bits that read the same before and after the change: results do not
 depend on the order threads run in (bit-identical runs on the CPU).
+
+The per-step kernels take ``loop3d``: False runs a thread per (i, j) column walking k (the
+CPU's layout: few threads, each streaming along the contiguous axis), True a thread per
+cell (what a GPU needs to fill its cores: 128^2 columns are 16k threads, 128^3 cells 2M).
+The two agree to float32 rounding: the compiler schedules their arithmetic differently.
 """
 
 import taichi as ti
@@ -196,132 +201,184 @@ def init_equilibrium(f: F19, rho: F32):
         f[b, i, j, k] = feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0]))
 
 
+@ti.func
+def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.template(), bulk: ti.template(),
+                         mass: ti.template(), massex: ti.template(), phi: ti.template(),
+                         rho_out: ti.template(), wall_u: ti.template(), bad: ti.template(), tau0, les_c, g,
+                         les: ti.template(), free_surface: ti.template(), periodic: ti.template()):
+    """One cell of :func:`stream_collide`."""
+    fl = flag[i, j, k]
+    if fl & (L.FLUID | L.INTERFACE):
+        fo = f[src, i, j, k]  # own post-collision values of the last step
+        fin = ti.Vector.zero(ti.f32, 19)
+        fin[0] = fo[0]
+        gas_mask = 0
+        has_fluid = False
+        has_liquid = False
+        dm = 0.0
+        is_interface = (fl & L.INTERFACE) != 0
+        if fl == L.FLUID and bulk[i, j, k] != 0:
+            # inside the liquid (all 18 neighbours were fluid at the last step,
+            # and any that stopped being fluid since is interface, whose link
+            # weight from a fluid cell is also 1): no flag checks
+            for q in ti.static(range(1, 19)):
+                p = ti.static(_OPP[q])
+                a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
+                v = f[src, a, b, c][q]
+                fin[q] = v
+                if ti.static(free_surface):
+                    dm += v - fo[p]
+        else:
+            phi_self = phi[i, j, k]
+            gas_possible = False  # only interface cells border gas
+            if ti.static(free_surface):
+                gas_possible = is_interface
+            all_fluid = fl == L.FLUID
+            for q in ti.static(range(1, 19)):
+                p = ti.static(_OPP[q])
+                a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
+                fs = flag[a, b, c]
+                if fs != L.FLUID:
+                    all_fluid = False
+                if fs & L.SOLID:
+                    # bounce-back from a wall moving with wall_u (Ladd)
+                    uw = wall_u[a, b, c]
+                    cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
+                    fin[q] = fo[p] + 6.0 * _W[q] * cuw
+                elif gas_possible and (fs & L.GAS) != 0:
+                    gas_mask |= ti.static(1 << q)
+                else:
+                    v = f[src, a, b, c][q]
+                    fin[q] = v
+                    if ti.static(free_surface):
+                        has_liquid = True
+                        if fs & L.FLUID:
+                            has_fluid = True
+                            dm += v - fo[p]
+                        elif is_interface:
+                            dm += 0.5 * (phi_self + phi[a, b, c]) * (v - fo[p])
+                        else:
+                            dm += v - fo[p]
+            bulk[i, j, k] = ti.u8(1) if all_fluid else ti.u8(0)
+        if ti.static(free_surface):
+            if gas_mask != 0:
+                # gas side: reconstruct from the atmospheric density rho_A = 1
+                _, u_o = fluid_velocity(fo, g)
+                fa = feq(1.0, u_o)
+                for q in ti.static(range(1, 19)):
+                    p = ti.static(_OPP[q])
+                    if gas_mask & ti.static(1 << q):
+                        fin[q] = fa[p] + fa[q] - fo[p]
+        rho, jm = moments(fin)
+        u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
+        if not (rho > RHO_MIN and rho < RHO_MAX):
+            bad[0] = 1
+        uu = u.dot(u)
+        if uu > SPEED_LIMIT * SPEED_LIMIT:
+            # runaway cell (a stranded droplet under gravity): move its
+            # equilibrium part to the capped velocity, keep the rest
+            u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
+            fin += feq(rho, u_cap) - feq(rho, u)
+            u = u_cap
+        f[dst, i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
+        rho_out[i, j, k] = rho
+        if ti.static(free_surface):
+            # sum the small terms first: added one by one to m ~ 1 they would
+            # round away systematically (a float32 mass leak)
+            for q in ti.static(range(1, 19)):
+                a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                dm += massex[a, b, c]
+            m = mass[i, j, k] + dm
+            mass[i, j, k] = m
+            if is_interface:
+                if m > (1.0 + KAPPA) * rho or gas_mask == 0:
+                    flag[i, j, k] = ti.u8(L.IF)
+                elif m < -KAPPA * rho or (not has_fluid and m < LONELY_FILL * rho) or (
+                        not has_liquid):
+                    # emptied, lonely, or a stranded droplet (no liquid neighbour:
+                    # it could never move); its mass stays in the gas cell, counted,
+                    # until liquid passes by and takes it in
+                    flag[i, j, k] = ti.u8(L.IG)
+
+
 @ti.kernel
 def stream_collide(f: F19, src: ti.i32, flag: U8, bulk: U8, mass: F32, massex: F32,
                    phi: F32, rho_out: F32, wall_u: V3, bad: I32, tau0: ti.f32, les_c: ti.f32,
                    g: ti.f32, les: ti.template(), free_surface: ti.template(),
-                   periodic: ti.template()):
+                   periodic: ti.template(), loop3d: ti.template()):
     """Pull-stream buffer ``src`` into buffer 1 - src and collide; mass exchange."""
     n = interior(flag)
     dst = 1 - src
-    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-        for k in range(1, n[2] + 1):
-            fl = flag[i, j, k]
-            if fl & (L.FLUID | L.INTERFACE):
-                fo = f[src, i, j, k]  # own post-collision values of the last step
-                fin = ti.Vector.zero(ti.f32, 19)
-                fin[0] = fo[0]
-                gas_mask = 0
-                has_fluid = False
-                has_liquid = False
-                dm = 0.0
-                is_interface = (fl & L.INTERFACE) != 0
-                if fl == L.FLUID and bulk[i, j, k] != 0:
-                    # inside the liquid (all 18 neighbours were fluid at the last step,
-                    # and any that stopped being fluid since is interface, whose link
-                    # weight from a fluid cell is also 1): no flag checks
-                    for q in ti.static(range(1, 19)):
-                        p = ti.static(_OPP[q])
-                        a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
-                        v = f[src, a, b, c][q]
-                        fin[q] = v
-                        if ti.static(free_surface):
-                            dm += v - fo[p]
-                else:
-                    phi_self = phi[i, j, k]
-                    gas_possible = False  # only interface cells border gas
-                    if ti.static(free_surface):
-                        gas_possible = is_interface
-                    all_fluid = fl == L.FLUID
-                    for q in ti.static(range(1, 19)):
-                        p = ti.static(_OPP[q])
-                        a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
-                        fs = flag[a, b, c]
-                        if fs != L.FLUID:
-                            all_fluid = False
-                        if fs & L.SOLID:
-                            # bounce-back from a wall moving with wall_u (Ladd)
-                            uw = wall_u[a, b, c]
-                            cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
-                            fin[q] = fo[p] + 6.0 * _W[q] * cuw
-                        elif gas_possible and (fs & L.GAS) != 0:
-                            gas_mask |= ti.static(1 << q)
-                        else:
-                            v = f[src, a, b, c][q]
-                            fin[q] = v
-                            if ti.static(free_surface):
-                                has_liquid = True
-                                if fs & L.FLUID:
-                                    has_fluid = True
-                                    dm += v - fo[p]
-                                elif is_interface:
-                                    dm += 0.5 * (phi_self + phi[a, b, c]) * (v - fo[p])
-                                else:
-                                    dm += v - fo[p]
-                    bulk[i, j, k] = ti.u8(1) if all_fluid else ti.u8(0)
-                if ti.static(free_surface):
-                    if gas_mask != 0:
-                        # gas side: reconstruct from the atmospheric density rho_A = 1
-                        _, u_o = fluid_velocity(fo, g)
-                        fa = feq(1.0, u_o)
-                        for q in ti.static(range(1, 19)):
-                            p = ti.static(_OPP[q])
-                            if gas_mask & ti.static(1 << q):
-                                fin[q] = fa[p] + fa[q] - fo[p]
-                rho, jm = moments(fin)
-                u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
-                if not (rho > RHO_MIN and rho < RHO_MAX):
-                    bad[0] = 1
-                uu = u.dot(u)
-                if uu > SPEED_LIMIT * SPEED_LIMIT:
-                    # runaway cell (a stranded droplet under gravity): move its
-                    # equilibrium part to the capped velocity, keep the rest
-                    u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
-                    fin += feq(rho, u_cap) - feq(rho, u)
-                    u = u_cap
-                f[dst, i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
-                rho_out[i, j, k] = rho
-                if ti.static(free_surface):
-                    # sum the small terms first: added one by one to m ~ 1 they would
-                    # round away systematically (a float32 mass leak)
-                    for q in ti.static(range(1, 19)):
-                        a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                        dm += massex[a, b, c]
-                    m = mass[i, j, k] + dm
-                    mass[i, j, k] = m
-                    if is_interface:
-                        if m > (1.0 + KAPPA) * rho or gas_mask == 0:
-                            flag[i, j, k] = ti.u8(L.IF)
-                        elif m < -KAPPA * rho or (not has_fluid and m < LONELY_FILL * rho) or (
-                                not has_liquid):
-                            # emptied, lonely, or a stranded droplet (no liquid neighbour:
-                            # it could never move); its mass stays in the gas cell, counted,
-                            # until liquid passes by and takes it in
-                            flag[i, j, k] = ti.u8(L.IG)
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _stream_collide_cell(i, j, k, n, dst, f, src, flag, bulk, mass, massex, phi, rho_out, wall_u, bad,
+                                 tau0, les_c, g, les, free_surface, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _stream_collide_cell(i, j, k, n, dst, f, src, flag, bulk, mass, massex, phi, rho_out, wall_u,
+                                     bad, tau0, les_c, g, les, free_surface, periodic)
+
+
+@ti.func
+def _surface_1_cell(i, j, k, n, flag: ti.template(), periodic: ti.template()):
+    """One cell of :func:`surface_1`."""
+    if flag[i, j, k] == L.IF:
+        for q in ti.static(range(1, 19)):
+            a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+            fn = flag[a, b, c]
+            if fn == L.GAS:
+                flag[a, b, c] = ti.u8(L.GI)
+            elif fn == L.IG:
+                flag[a, b, c] = ti.u8(L.INTERFACE)
 
 
 @ti.kernel
-def surface_1(flag: U8, periodic: ti.template()):
+def surface_1(flag: U8, periodic: ti.template(), loop3d: ti.template()):
     """Gas next to a cell becoming fluid -> interface; such emptying cells stay interface.
 
     Scattered from the (few) cells becoming fluid: several may write the same value to
     one neighbour, and the result does not depend on their order.
     """
     n = interior(flag)
-    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-        for k in range(1, n[2] + 1):
-            if flag[i, j, k] == L.IF:
-                for q in ti.static(range(1, 19)):
-                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    fn = flag[a, b, c]
-                    if fn == L.GAS:
-                        flag[a, b, c] = ti.u8(L.GI)
-                    elif fn == L.IG:
-                        flag[a, b, c] = ti.u8(L.INTERFACE)
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _surface_1_cell(i, j, k, n, flag, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _surface_1_cell(i, j, k, n, flag, periodic)
+
+
+@ti.func
+def _surface_2_cell(i, j, k, n, f: ti.template(), buf, flag: ti.template(), rho: ti.template(), g,
+                    periodic: ti.template()):
+    """One cell of :func:`surface_2`."""
+    fl = flag[i, j, k]
+    if fl == L.GI:
+        rs = 0.0
+        us = ti.Vector([0.0, 0.0, 0.0])
+        cnt = 0
+        for q in ti.static(range(1, 19)):
+            a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+            fn = flag[a, b, c]
+            if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
+                r, un = fluid_velocity(f[buf, a, b, c], g)
+                rs += r
+                us += un
+                cnt += 1
+        _, u_n = neighbour_mean(rs, us, cnt)
+        f[buf, i, j, k] = feq(1.0, u_n)
+        rho[i, j, k] = 1.0
+    elif fl == L.IG:
+        for q in ti.static(range(1, 19)):
+            a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+            if flag[a, b, c] == L.FLUID:
+                flag[a, b, c] = ti.u8(L.INTERFACE)
 
 
 @ti.kernel
-def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template()):
+def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template(), loop3d: ti.template()):
     """New interface cells: equilibrium of the neighbours' mean velocity at the
     atmospheric density (a new interface cell lies at the free surface, where the
     pressure is the gas pressure). Fluid next to a cell becoming gas -> interface
@@ -334,29 +391,13 @@ def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.t
     reconstruction turned rho into about 2 - rho the step after (a 6.4 mm mug pour blew
     up at 7.4 s that way)."""
     n = interior(flag)
-    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-        for k in range(1, n[2] + 1):
-            fl = flag[i, j, k]
-            if fl == L.GI:
-                rs = 0.0
-                us = ti.Vector([0.0, 0.0, 0.0])
-                cnt = 0
-                for q in ti.static(range(1, 19)):
-                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    fn = flag[a, b, c]
-                    if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
-                        r, un = fluid_velocity(f[buf, a, b, c], g)
-                        rs += r
-                        us += un
-                        cnt += 1
-                _, u_n = neighbour_mean(rs, us, cnt)
-                f[buf, i, j, k] = feq(1.0, u_n)
-                rho[i, j, k] = 1.0
-            elif fl == L.IG:
-                for q in ti.static(range(1, 19)):
-                    a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                    if flag[a, b, c] == L.FLUID:
-                        flag[a, b, c] = ti.u8(L.INTERFACE)
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _surface_2_cell(i, j, k, n, f, buf, flag, rho, g, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _surface_2_cell(i, j, k, n, f, buf, flag, rho, g, periodic)
 
 
 @ti.func
@@ -366,8 +407,56 @@ def final_liquid(fl):
         fl & L.TO_INTERFACE) != 0
 
 
+@ti.func
+def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex: ti.template(),
+                    phi: ti.template(), rho: ti.template(), periodic: ti.template()):
+    """One cell of :func:`surface_3`."""
+    fl = flag[i, j, k]
+    if fl & L.SOLID:
+        massex[i, j, k] = 0.0
+    else:
+        r = rho[i, j, k]
+        m = mass[i, j, k]
+        ex = 0.0
+        ph = 0.0
+        if fl == L.FLUID or fl == L.IF:
+            ex = m - r
+            ph = 1.0
+            if fl == L.FLUID and ti.abs(ex) < ROUNDING_EXCESS:
+                ex = 0.0
+            else:
+                m = r
+            flag[i, j, k] = ti.u8(L.FLUID)
+        elif fl == L.INTERFACE or fl == L.GI:
+            if m > r:
+                ex = m - r
+            elif m < 0.0:
+                ex = m
+            m = ti.min(ti.max(m, 0.0), r)
+            ph = m / r
+            flag[i, j, k] = ti.u8(L.INTERFACE)
+        else:  # gas, or interface becoming gas
+            ex = m
+            m = 0.0
+            flag[i, j, k] = ti.u8(L.GAS)
+        share = 0.0
+        if ex != 0.0:
+            cnt = 0
+            for q in ti.static(range(1, 19)):
+                a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
+                if final_liquid(flag[a, b, c]):
+                    cnt += 1
+            if cnt > 0:
+                share = ex / cnt
+            else:
+                m += ex  # nobody to take it: it stays here
+        massex[i, j, k] = share
+        mass[i, j, k] = m
+        phi[i, j, k] = ph
+
+
 @ti.kernel
-def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template()):
+def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template(), loop3d: ti.template()):
     """Apply the conversions; mass outside [0, rho] is split among liquid neighbours.
 
     A fluid cell's mass differs from its density by float32 rounding noise after most
@@ -375,50 +464,13 @@ def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti
     still conserved), which spares the neighbour count for the bulk of the liquid.
     """
     n = interior(flag)
-    for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-        for k in range(1, n[2] + 1):
-            fl = flag[i, j, k]
-            if fl & L.SOLID:
-                massex[i, j, k] = 0.0
-            else:
-                r = rho[i, j, k]
-                m = mass[i, j, k]
-                ex = 0.0
-                ph = 0.0
-                if fl == L.FLUID or fl == L.IF:
-                    ex = m - r
-                    ph = 1.0
-                    if fl == L.FLUID and ti.abs(ex) < ROUNDING_EXCESS:
-                        ex = 0.0
-                    else:
-                        m = r
-                    flag[i, j, k] = ti.u8(L.FLUID)
-                elif fl == L.INTERFACE or fl == L.GI:
-                    if m > r:
-                        ex = m - r
-                    elif m < 0.0:
-                        ex = m
-                    m = ti.min(ti.max(m, 0.0), r)
-                    ph = m / r
-                    flag[i, j, k] = ti.u8(L.INTERFACE)
-                else:  # gas, or interface becoming gas
-                    ex = m
-                    m = 0.0
-                    flag[i, j, k] = ti.u8(L.GAS)
-                share = 0.0
-                if ex != 0.0:
-                    cnt = 0
-                    for q in ti.static(range(1, 19)):
-                        a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
-                        if final_liquid(flag[a, b, c]):
-                            cnt += 1
-                    if cnt > 0:
-                        share = ex / cnt
-                    else:
-                        m += ex  # nobody to take it: it stays here
-                massex[i, j, k] = share
-                mass[i, j, k] = m
-                phi[i, j, k] = ph
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic)
 
 
 @ti.kernel

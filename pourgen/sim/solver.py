@@ -129,16 +129,20 @@ class FreeSurfaceLBM:
             keeps the surface stable: 0.1 held a sloshing tank that 0.02 did not.
         free_surface: False runs the plain single-phase LBM (every open cell is fluid).
         periodic: per axis, wrap around instead of a wall.
+        loop3d: a thread per cell (True) or per (i, j) column (False) in the per-step
+            kernels; None takes columns on the CPU, cells on a GPU. The two agree to float32
+            rounding (each is bit-identical run after run on the CPU).
     """
 
     def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
                  smagorinsky: float = 0.1, free_surface: bool = True,
-                 periodic: tuple = (False, False, False)):
+                 periodic: tuple = (False, False, False), loop3d: bool | None = None):
         if not smagorinsky >= 0:
             raise UserError(f"smagorinsky constant must be >= 0, got {smagorinsky}")
         if len(periodic) != 3:
             raise UserError(f"periodic must name three axes, got {periodic}")
         self.arch = ensure_taichi(arch)
+        self.loop3d = self.arch != "cpu" if loop3d is None else bool(loop3d)
         self.units = units
         self.origin_m = np.asarray(origin_m, dtype=np.float64).reshape(3)
         self.smagorinsky = float(smagorinsky)
@@ -309,12 +313,12 @@ class FreeSurfaceLBM:
             src = self._cur
             K.stream_collide(self._f, src, self._flag, self._bulk, self._mass, self._massex,
                              self._phi, self._rho, self._wall_u, self._bad, self._tau0, self._les_c,
-                             self._g, self._les_c > 0.0, self.free_surface, per)
+                             self._g, self._les_c > 0.0, self.free_surface, per, self.loop3d)
             dst = 1 - src
             if self.free_surface:
-                K.surface_1(self._flag, per)
-                K.surface_2(self._f, dst, self._flag, self._rho, self._g, per)
-                K.surface_3(self._flag, self._mass, self._massex, self._phi, self._rho, per)
+                K.surface_1(self._flag, per, self.loop3d)
+                K.surface_2(self._f, dst, self._flag, self._rho, self._g, per, self.loop3d)
+                K.surface_3(self._flag, self._mass, self._massex, self._phi, self._rho, per, self.loop3d)
             self._cur = dst
             self.steps += 1
             if self._bad[0]:

@@ -104,9 +104,9 @@ def test_carried_and_tilted_cup_keeps_its_liquid():
     assert s.obstacle_mask("cup").sum() > 0
 
 
-def _paddle_scene():
+def _paddle_scene(loop3d=None):
     units = Units.from_resolution((0.12, 0.03, 0.06), 24, max_speed_m_s=0.5)
-    s = solver.FreeSurfaceLBM(units, arch="cpu")
+    s = solver.FreeSurfaceLBM(units, arch="cpu", loop3d=loop3d)
     paddle = trimesh.creation.box(extents=(0.0125, 0.03 + 0.02, 0.05))
     s.add_moving_obstacle("paddle", paddle, trimesh.transformations.translation_matrix(
         (0.02, 0.015, 0.035)))
@@ -150,6 +150,23 @@ def test_moving_obstacle_resume_is_bit_identical():
     da, db = a.state_dict(), b.state_dict()
     for key in da:
         assert np.array_equal(da[key], db[key]), key
+
+
+def test_thread_per_cell_and_per_column_agree():
+    """The GPU's loop layout (a thread per cell), run on the CPU, against the CPU's (a
+    thread per column): a paddle making waves for 60 steps, interface conversions
+    included. The compiler schedules the float32 arithmetic of the two differently (last-bit
+    differences from the first step), so they agree to rounding, and in every flag."""
+    a, b = _paddle_scene(loop3d=False), _paddle_scene(loop3d=True)
+    assert (a.loop3d, b.loop3d) == (False, True)
+    _push(a, 60)
+    _push(b, 60)
+    da, db = a.state_dict(), b.state_dict()
+    assert not np.array_equal(da["flag"], _paddle_scene().state_dict()["flag"]), "the surface moved"
+    assert np.array_equal(da["flag"], db["flag"]) and np.array_equal(da["obst"], db["obst"])
+    for key in ("f", "mass", "rho", "phi"):
+        np.testing.assert_allclose(db[key], da[key], rtol=0, atol=2e-5, err_msg=key)
+    assert b.total_mass() == pytest.approx(a.total_mass(), rel=1e-7)
 
 
 @pytest.mark.slow
