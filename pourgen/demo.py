@@ -43,10 +43,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    from pourgen.errors import UserError
+    from pourgen.errors import SimulationBlowUp, UserError
 
     try:
         main()
-    except UserError as exc:
+    except (UserError, SimulationBlowUp) as exc:  # as pourgen.cli.main reports them
         print(f"pourgen: error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(exc.exit_code)

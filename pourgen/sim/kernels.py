@@ -356,18 +356,16 @@ def _surface_2_cell(i, j, k, n, f: ti.template(), buf, flag: ti.template(), rho:
     """One cell of :func:`surface_2`."""
     fl = flag[i, j, k]
     if fl == L.GI:
-        rs = 0.0
         us = ti.Vector([0.0, 0.0, 0.0])
         cnt = 0
         for q in ti.static(range(1, 19)):
             a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
             fn = flag[a, b, c]
             if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
-                r, un = fluid_velocity(f[buf, a, b, c], g)
-                rs += r
+                _, un = fluid_velocity(f[buf, a, b, c], g)
                 us += un
                 cnt += 1
-        _, u_n = neighbour_mean(rs, us, cnt)
+        _, u_n = neighbour_mean(0.0, us, cnt)  # the density is the atmosphere's, not theirs
         f[buf, i, j, k] = feq(1.0, u_n)
         rho[i, j, k] = 1.0
     elif fl == L.IG:

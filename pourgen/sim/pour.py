@@ -383,12 +383,12 @@ def _check_same_settings(record_dir: Path, spec: Preset, frames: int, fps: int, 
     meta = read_meta(record_dir)
     asked = {"preset_settings": asdict(spec), "frames": frames, "fps": fps,
              "variant.pourer_source": str(pourer_source), "variant.target_source": str(target_source)}
-    have = {"preset_settings": meta.get("preset_settings"), "frames": meta.get("frames"), "fps": meta.get("fps"),
-            "variant.pourer_source": meta.get("variant", {}).get("pourer_source"),
-            "variant.target_source": meta.get("variant", {}).get("target_source")}
     for key, want in asked.items():
-        if have[key] != want:
-            raise UserError(f"{record_dir} holds a simulation with {key} = {have[key]!r}, not {want!r}: "
+        have = meta
+        for part in key.split("."):
+            have = have.get(part) if isinstance(have, dict) else None
+        if have != want:
+            raise UserError(f"{record_dir} holds a simulation with {key} = {have!r}, not {want!r}: "
                             "write to another folder or delete it to simulate again")
 
 
