@@ -7,6 +7,7 @@ taichi, GL, torch or ray.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 import sys
@@ -15,6 +16,7 @@ from pathlib import Path
 import click
 
 from pourgen import __version__
+from pourgen.config import SimConfig
 from pourgen.errors import SimulationBlowUp, StageUnavailable, UserError
 
 # Which extra installs the third-party modules a stage needs.
@@ -40,6 +42,19 @@ def stage(module: str, attr: str):
 
 def _dir(path: str) -> Path:
     return Path(path).expanduser()
+
+
+def _field(cls: type, name: str):
+    return next(f for f in dataclasses.fields(cls) if f.name == name)
+
+
+def _default(cls: type, name: str):
+    """The default of config field ``name``: the CLI shows and uses the dataclass's own."""
+    return _field(cls, name).default
+
+
+def _choices(cls: type, name: str) -> list[str]:
+    return list(_field(cls, name).metadata["choices"])
 
 
 set_option = click.option(
@@ -93,25 +108,34 @@ def variants(as_json: bool, render_space: bool, validation: bool) -> None:
 @cli.command()
 @click.argument("variant_ids", nargs=-1, required=True, metavar="VARIANT...")
 @click.option("-o", "--out", "out_dir", required=True, help="Folder for the SimulationRecords.")
-@click.option("--preset", type=click.Choice(["test", "quick", "paper"]), default="quick", show_default=True,
+@click.option("--preset", type=click.Choice(_choices(SimConfig, "preset")), default=_default(SimConfig, "preset"),
+              show_default=True,
               help="Grid resolution: quick (minutes per pour here) or paper (~29 cells across the cup).")
-@click.option("--duration", "duration_s", type=float, default=15.0, show_default=True, help="Simulated seconds.")
-@click.option("--arch", type=click.Choice(["auto", "cpu", "cuda", "vulkan"]), default="auto", show_default=True)
-@click.option("--checkpoint-every", type=int, default=30, show_default=True, help="Frames between checkpoints.")
-def simulate(variant_ids, out_dir, preset, duration_s, arch, checkpoint_every) -> None:
+@click.option("--duration", "duration_s", type=float, default=_default(SimConfig, "duration_s"), show_default=True,
+              help="Simulated seconds.")
+@click.option("--arch", type=click.Choice(_choices(SimConfig, "arch")), default=_default(SimConfig, "arch"),
+              show_default=True)
+@click.option("--checkpoint-every", type=int, default=_default(SimConfig, "checkpoint_every"), show_default=True,
+              help="Frames between checkpoints (0: none).")
+@set_option
+def simulate(variant_ids, out_dir, preset, duration_s, arch, checkpoint_every, overrides) -> None:
     """Simulate pours (ids or patterns such as 'cup-*-f60-*' or 'all') to SimulationRecords.
 
     Complete records are skipped; an interrupted one resumes from its last checkpoint.
+    --set sim.KEY=VALUE sets any SimConfig value, e.g. --set sim.fps=15.
     """
-    from pourgen.config import SimConfig
+    from pourgen.config import load_section
     from pourgen.variants import select_variants
 
-    SimConfig(preset=preset, duration_s=duration_s, arch=arch, checkpoint_every=checkpoint_every)
+    config = load_section(SimConfig, "sim", overrides, dict(preset=preset, duration_s=duration_s, arch=arch,
+                                                            checkpoint_every=checkpoint_every))
+    if config.from_dataset:
+        raise UserError("sim.from takes simulations from a dataset: it belongs in a dataset config "
+                        "(pourgen generate), not pourgen simulate")
     chosen = select_variants(variant_ids)
     simulate_variant = stage("pourgen.sim.pour", "simulate_variant")
     for variant in chosen:
-        path = simulate_variant(variant.id, _dir(out_dir), preset=preset, duration_s=duration_s,
-                                arch=arch, checkpoint_every=checkpoint_every)
+        path = simulate_variant(variant.id, _dir(out_dir), config)
         click.echo(f"simulated {variant.id} -> {path}")
 
 

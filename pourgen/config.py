@@ -27,9 +27,12 @@ else:  # pragma: no cover
 
 
 def setting(default: Any, *, doc: str, choices: tuple | None = None, lo: float | None = None,
-            hi: float | None = None, lo_open: bool = False) -> Any:
-    """A config field: its default, what it means, and what values are allowed."""
+            hi: float | None = None, lo_open: bool = False, key: str | None = None) -> Any:
+    """A config field: its default, what it means, and what values are allowed. ``key``:
+    its name in files and ``--set`` when that is not a Python name (``from``)."""
     meta = {"doc": doc, "choices": choices, "lo": lo, "hi": hi, "lo_open": lo_open}
+    if key is not None:
+        meta["key"] = key
     if isinstance(default, (list, tuple)):
         return field(default_factory=lambda: tuple(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -79,13 +82,18 @@ def _coerce(value: Any, typ: Any, where: str) -> Any:
     raise TypeError(f"unsupported config type {typ!r}")  # a bug in a config class, not bad input
 
 
+def config_key(f: dataclasses.Field) -> str:
+    """The name of field ``f`` in config files, ``--set`` and :func:`to_dict`."""
+    return f.metadata.get("key", f.name)
+
+
 def _check(obj: Any, section: str) -> None:
     """Validate every field of the dataclass instance ``obj`` against its metadata."""
     for f in dataclasses.fields(obj):
         if not f.metadata:
             continue
         value = getattr(obj, f.name)
-        where = f"{section}.{f.name}" if section else f.name
+        where = f"{section}.{config_key(f)}" if section else config_key(f)
         m = f.metadata
         items = value if isinstance(value, tuple) else (value,)
         for item in items:
@@ -105,7 +113,9 @@ class SimConfig:
     duration_s: float = setting(15.0, doc="simulated time per pour", lo=0.0, hi=60.0, lo_open=True)
     fps: int = setting(30, doc="frames written per simulated second", lo=1, hi=240)
     arch: str = setting("auto", doc="Taichi backend", choices=("auto", "cpu", "cuda", "vulkan"))
-    checkpoint_every: int = setting(30, doc="frames between checkpoints", lo=1)
+    checkpoint_every: int = setting(30, doc="frames between checkpoints (0: none)", lo=0)
+    from_dataset: str = setting("", key="from", doc="a dataset folder to take the simulations from "
+                                "instead of simulating (read only; relative to the config file)")
 
     def __post_init__(self) -> None:
         _check(self, "sim")
@@ -154,30 +164,33 @@ def from_mapping(cls: type, data: Mapping[str, Any], section: str = "") -> Any:
     if not isinstance(data, Mapping):
         raise UserError(f"{section or 'config'} must be a table of keys, got {data!r}")
     types = _field_types(cls)
-    known = {f.name for f in dataclasses.fields(cls)}
+    names = {config_key(f): f.name for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         where = f"{section}.{key}" if section else key
-        if key not in known:
-            raise UserError(f"unknown config key {where!r}: allowed keys are {', '.join(sorted(known))}")
-        typ = types[key]
+        if key not in names:
+            raise UserError(f"unknown config key {where!r}: allowed keys are {', '.join(sorted(names))}")
+        typ = types[names[key]]
         if dataclasses.is_dataclass(typ):
-            kwargs[key] = from_mapping(typ, value, where)
+            kwargs[names[key]] = from_mapping(typ, value, where)
         else:
-            kwargs[key] = _coerce(value, typ, where)
+            kwargs[names[key]] = _coerce(value, typ, where)
     return cls(**kwargs)
 
 
 def to_dict(config: Any) -> dict[str, Any]:
-    """A config as plain JSON-able data (tuples become lists)."""
+    """A config as plain JSON-able data under its file keys (tuples become lists); what
+    :func:`from_mapping` reads back."""
     def plain(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {config_key(f): plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
         if isinstance(v, tuple):
             return [plain(x) for x in v]
         if isinstance(v, dict):
             return {k: plain(x) for k, x in v.items()}
         return v
 
-    return plain(dataclasses.asdict(config))
+    return plain(config)
 
 
 def read_config_file(path: Path) -> dict[str, Any]:
@@ -251,22 +264,12 @@ def load_config(cls: type, path: Path | None = None, overrides: list[str] | tupl
         raise
 
 
-def load_section(cls: type, section: str, overrides: list[str] | tuple[str, ...]) -> Any:
-    """A stage config from ``--set section.key=value`` overrides only (for single-stage commands)."""
-    data = apply_overrides({}, overrides)
+def load_section(cls: type, section: str, overrides: list[str] | tuple[str, ...] = (),
+                 values: Mapping[str, Any] | None = None) -> Any:
+    """A stage config (for single-stage commands) from ``values`` (a command's options),
+    then its ``--set section.key=value`` overrides; other sections are refused."""
+    data = apply_overrides({section: dict(values or {})}, overrides)
     extra = sorted(set(data) - {section})
     if extra:
         raise UserError(f"unknown config section {extra[0]!r} here: use {section}.KEY=VALUE")
-    return from_mapping(cls, data.get(section, {}), section)
-
-
-def describe(cls: type) -> list[tuple[str, str, str, str]]:
-    """(key, type, default, allowed) for every field: documentation for --help and README."""
-    rows = []
-    types = _field_types(cls)
-    for f in dataclasses.fields(cls):
-        if dataclasses.is_dataclass(types[f.name]):
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        rows.append((f.name, getattr(types[f.name], "__name__", str(types[f.name])), repr(default), _allowed(f)))
-    return rows
+    return from_mapping(cls, data[section], section)

@@ -221,10 +221,12 @@ class SimulationRecord:
         return poses
 
     def volumes(self) -> list[dict[str, float]]:
+        """One dict per frame: the :data:`VOLUME_COLUMNS`, then any later columns."""
         with open(self.path / "volumes.csv", newline="", encoding="utf-8") as f:
             rows = list(csv.DictReader(f))
-        if not rows or tuple(rows[0].keys()) != VOLUME_COLUMNS:
-            raise RecordError(f"corrupt simulation record {self.path}: volumes.csv columns must be {VOLUME_COLUMNS}")
+        if not rows or tuple(rows[0].keys())[: len(VOLUME_COLUMNS)] != VOLUME_COLUMNS:
+            raise RecordError(f"corrupt simulation record {self.path}: volumes.csv columns must start "
+                              f"with {VOLUME_COLUMNS}")
         return [{k: float(v) for k, v in row.items()} for row in rows]
 
 

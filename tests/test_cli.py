@@ -56,7 +56,7 @@ def test_simulation_blow_up_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
     from pourgen.errors import SimulationBlowUp
     from pourgen.sim import pour
 
-    def blow_up(variant_id, out_dir, **kwargs):
+    def blow_up(variant_id, out_dir, *args, **kwargs):
         raise SimulationBlowUp(f"{variant_id}, frame 12: simulation blew up at step 1200")
 
     monkeypatch.setattr(pour, "simulate_variant", blow_up)

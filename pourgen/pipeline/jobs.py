@@ -28,11 +28,12 @@ def run_job(dataset_dir: str | Path, job: dict[str, Any]) -> dict[str, Any]:
         raise RuntimeError(f"injected failure in {job['key']}")
     params = job["params"]
     if job["kind"] == "simulate":
+        from pourgen.config import SimConfig, from_mapping
         from pourgen.sim.pour import simulate_variant
 
-        path = simulate_variant(params["variant_id"], dataset_dir / "sims", preset=params["preset"],
-                                duration_s=params["duration_s"], arch=params["arch"],
-                                checkpoint_every=params["checkpoint_every"], fps=params["fps"], progress=False)
+        config = from_mapping(SimConfig, params["config"], "sim")
+        path = simulate_variant(params["variant_id"], dataset_dir / "sims", config, seed=params["seed"],
+                                progress=False)
     elif job["kind"] == "render":
         path = _render(dataset_dir, job["record"], params)
     else:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pourgen.config import DatasetConfig
+from pourgen.config import DatasetConfig, to_dict
 from pourgen.rng import derive_seed, generator
 from pourgen.variants import select_variants
 
@@ -50,8 +50,7 @@ def plan_jobs(config: DatasetConfig) -> list[Job]:
         sim_key = f"simulate:{variant.id}"
         jobs.append(Job(
             key=sim_key, kind="simulate", record=f"sims/{variant.id}",
-            params={"variant_id": variant.id, "preset": sim.preset, "duration_s": sim.duration_s,
-                    "fps": sim.fps, "arch": sim.arch, "checkpoint_every": sim.checkpoint_every},
+            params={"variant_id": variant.id, "config": to_dict(sim), "seed": config.seed},
             num_gpus=gpu,
         ))
         n = render.renders_per_sim

@@ -13,8 +13,8 @@ add up to the solver's total liquid volume, so their sum against the initial vol
 is the solver's mass drift (float32 rounding; stated in ``meta.json``).
 
 Every ``checkpoint_every`` frames the solver's state, the frame index and the volume
-rows so far go to ``.checkpoint/state.npz`` (atomically); a rerun finds it and resumes
-from there. On the CPU the solver is bit-identical, so a resumed run writes the same
+rows so far go to ``.checkpoint/state.npz`` (:mod:`pourgen.sim.checkpoint`); a rerun
+finds it and resumes from there. On the CPU the solver is bit-identical, so a resumed run writes the same
 bytes as an uninterrupted one in every file but ``meta.json``'s ``wall_time_s``.
 
 Pose updates: the pourer is re-voxelised ``updates`` times per frame, at the middle of
@@ -24,19 +24,15 @@ cells between updates; its walls carry the rigid velocity w x (x - pivot).
 
 from __future__ import annotations
 
-import io
-import json
 import math
-import os
-import shutil
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from pourgen import __version__
+from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
 from pourgen.geometry import Container
 from pourgen.geometry.cavity import solid_voxels
@@ -49,6 +45,7 @@ from pourgen.records import (
     write_meta,
     write_volumes_csv,
 )
+from pourgen.sim import checkpoint
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
 from pourgen.units import Units
@@ -59,8 +56,9 @@ FULL_DURATION_S = 15.0
 #: the cup's inside is 64 mm across: presets are named by how many cells span it
 CUP_INNER_DIAMETER_M = 0.064
 POSE_UPDATE_CELLS = 0.25
-CHECKPOINT_DIR = ".checkpoint"
-CHECKPOINT_NAME = "state.npz"
+#: config keys that do not change a record's bytes (the backend: "auto" and "cpu" may
+#: name the same one; it is recorded in meta.json's "arch" as it was run)
+NOT_PHYSICS = ("checkpoint_every", "arch", "from")
 
 
 @dataclass(frozen=True)
@@ -148,14 +146,15 @@ def pose_updates_per_frame(scene: PourScene, dx_m: float, fps: int) -> int:
 class _Run:
     """A scene in the solver, with the masks that sort the liquid into the four volumes."""
 
-    def __init__(self, scene: PourScene, preset: Preset, fps: int, arch: str):
+    def __init__(self, scene: PourScene, preset: Preset, config: SimConfig):
         from pourgen.sim.solver import FreeSurfaceLBM
 
+        fps = config.fps
         self.scene, self.preset, self.fps = scene, preset, fps
         self.units, self.steps_per_frame = frame_units(scene, preset, fps)
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
-        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=arch, smagorinsky=preset.smagorinsky)
+        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky)
         pourer_solid = collision_mesh(scene.pourer, preset)
         s.add_static_obstacle(collision_mesh(scene.target, preset), scene.target_pose)
         s.add_moving_obstacle("pourer", pourer_solid, scene.pourer_pose(0.0))
@@ -187,16 +186,20 @@ class _Run:
             s.step(b - a)
 
     def volumes(self, frame: int) -> tuple[float, float, float, float]:
-        """(pourer, target, flight, spilled) m^3 now, the pourer at its frame pose."""
-        s = self.solver
+        """(pourer, target, flight, spilled) m^3 now, the pourer at its frame pose: sums of
+        one read of the solver's mass field (float64, as the solver's own volume sums)."""
+        mass = self.solver.mass_field()
+        cell_m3 = self.units.dx_m**3
         pose = self.scene.pourer_pose(frame / self.fps)
         pourer_mask = self.scene.cavity_mask(self.scene.pourer, pose, self.centres)
-        target_mask = self.target_mask & ~pourer_mask
-        spill_mask = self.spill_mask & ~pourer_mask
-        total = s.liquid_volume_m3()
-        pourer = s.liquid_volume_in_mask(pourer_mask)
-        target = s.liquid_volume_in_mask(target_mask)
-        spilled = s.liquid_volume_in_mask(spill_mask)
+
+        def volume(mask=None) -> float:
+            return float(np.sum(mass if mask is None else mass[mask], dtype=np.float64)) * cell_m3
+
+        total = volume()
+        pourer = volume(pourer_mask)
+        target = volume(self.target_mask & ~pourer_mask)
+        spilled = volume(self.spill_mask & ~pourer_mask)
         return pourer, target, total - pourer - target - spilled, spilled
 
     def surface(self):
@@ -208,138 +211,148 @@ class _Run:
                               upsample=self.preset.surface_upsample)
 
 
-def _fingerprint(sim_id: str, variant: dict, preset: Preset, frames: int, fps: int, arch: str,
-                 shape: tuple[int, int, int]) -> str:
-    return json.dumps({"sim_id": sim_id, "variant": variant, "preset": asdict(preset), "frames": frames,
-                       "fps": fps, "arch": arch, "shape": list(shape), "version": __version__}, sort_keys=True)
+@dataclass(frozen=True)
+class _Pour:
+    """What to simulate, resolved from a variant id and a config: the containers (built-in
+    or loaded from mesh files), the sim id naming them, the grid preset and the frames."""
+
+    variant: Any
+    pourer: Container
+    target: Container
+    pourer_source: str
+    target_source: str
+    sim_id: str
+    preset: Preset
+    frames: int
+    fps: int
+
+    @property
+    def variant_meta(self) -> dict[str, Any]:
+        return dict(self.variant.as_dict(), pourer=self.pourer.kind, target=self.target.kind,
+                    pourer_source=self.pourer_source, target_source=self.target_source)
 
 
-def _save_checkpoint(path: Path, run: _Run, frame: int, rows: list, v0: float, wall_s: float,
-                     fingerprint: str) -> None:
-    """Solver state + progress to ``path`` (npz), atomically: temp file, fsync, rename."""
-    arrays = {f"solver:{k}": np.asarray(v) for k, v in run.solver.state_dict().items()}
-    arrays.update(frame=np.array(frame), rows=np.array(rows, dtype=np.float64).reshape(-1, 6),
-                  v0_m3=np.array(v0), wall_time_s=np.array(wall_s), fingerprint=np.array(fingerprint))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".state.", suffix=".npz.tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            buf = io.BytesIO()
-            np.savez(buf, **arrays)
-            f.write(buf.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def _resolve(variant_id: str, config: SimConfig, preset: Preset | None, pourer: str | None,
+             target: str | None) -> _Pour:
+    """The pour ``variant_id`` under ``config``; UserErrors for unknown ids or meshes."""
+    from pourgen.geometry import load_container
+
+    variant = get_variant(variant_id)
+    pourer_source, target_source = str(pourer or variant.pourer), str(target or variant.target)
+    pourer_c = load_container(pourer_source, "pourer")
+    target_c = load_container(target_source, "target")
+    return _Pour(variant, pourer_c, target_c, pourer_source, target_source,
+                 sim_id=make_variant_id(pourer_c.kind, target_c.kind, variant.fill, variant.trajectory),
+                 preset=preset or get_preset(config.preset),
+                 frames=max(1, round(config.duration_s * config.fps)), fps=config.fps)
 
 
-def _load_checkpoint(path: Path, fingerprint: str) -> dict | None:
-    """The checkpoint's contents, or None when absent, unreadable or from other settings."""
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError):
-        return None
-    if str(data.get("fingerprint")) != fingerprint:
-        return None
-    return data
+def _resolved_config(config: SimConfig, spec: Preset) -> dict[str, Any]:
+    """The config as it was run: ``preset`` names the grid actually used."""
+    return {**to_dict(config), "preset": spec.name}
 
 
-def simulate_variant(
-    variant_id: str,
-    out_dir: Path,
-    preset: str | Preset = "quick",
-    duration_s: float | None = None,
-    arch: str = "auto",
-    checkpoint_every: int = 30,
-    progress: bool = True,
-    fps: int = 30,
-    pourer: str | None = None,
-    target: str | None = None,
-    min_cells: tuple[int, int, int] | None = None,
-) -> Path:
+def _physics(config: dict[str, Any]) -> dict[str, Any]:
+    """The part of a resolved config that decides the record's bytes."""
+    return {k: v for k, v in config.items() if k not in NOT_PHYSICS}
+
+
+def simulate_variant(variant_id: str, out_dir: Path, config: SimConfig | None = None, *, seed: int = 0,
+                     preset: Preset | None = None, pourer: str | None = None, target: str | None = None,
+                     min_cells: tuple[int, int, int] | None = None, progress: bool = True) -> Path:
     """Simulate a variant into ``out_dir/<sim_id>/`` and return that folder.
 
-    variant_id: e.g. "cup-bowl-f60-slow" (see ``pourgen variants``).
-    preset: "test" | "quick" | "paper" (:data:`PRESETS`) or a :class:`Preset`. duration_s: simulated seconds
-    (default 15, the authors' length); frames = round(duration_s * fps), frame k at k / fps.
-    arch: taichi backend ("auto", "cpu", "cuda", "vulkan"). checkpoint_every: frames
-    between checkpoints (0: none). pourer, target: a mesh file (or built-in name) to use
-    instead of the variant's; the sim_id then names the file stems. min_cells: a least
-    grid shape (the solver compiles its kernels once per shape, so runs that share one
-    in a process start faster).
+    variant_id: e.g. "cup-bowl-f60-slow" (see ``pourgen variants``). config: the grid
+    preset, duration (frames = round(duration_s * fps), frame k at k / fps), backend and
+    checkpoint interval (0: none), validated when it was built (default: ``SimConfig()``). seed: the dataset seed,
+    recorded in meta.json (the solver draws no random numbers: physics does not depend on
+    it). preset: a grid other than ``config.preset``'s (tests and benchmarks use coarser
+    ones). pourer, target: a mesh file (or built-in name) instead of the variant's; the
+    sim_id then names the file stems. min_cells: a least grid shape (the solver compiles
+    its kernels once per shape, so runs that share one in a process start faster).
+
     A complete record made with these settings is returned as it is (one made with other
     settings is a UserError, and is kept); an incomplete one resumes from its checkpoint
     if that matches these settings, and is started afresh otherwise.
     """
-    from pourgen.geometry import load_container
-    from pourgen.sim.solver import SimulationBlowUp
-
-    variant = get_variant(variant_id)
-    spec = preset if isinstance(preset, Preset) else get_preset(preset)
-    duration_s = FULL_DURATION_S if duration_s is None else float(duration_s)
-    if not duration_s > 0:
-        raise UserError(f"duration must be > 0 s, got {duration_s}")
-    if not (isinstance(fps, int) and fps >= 1):
-        raise UserError(f"fps must be a positive integer, got {fps}")
-    if checkpoint_every < 0:
-        raise UserError(f"checkpoint_every must be >= 0 frames, got {checkpoint_every}")
-    frames = max(1, round(duration_s * fps))
-    pourer_c = load_container(pourer or variant.pourer, "pourer")
-    target_c = load_container(target or variant.target, "target")
-    sim_id = make_variant_id(pourer_c.kind, target_c.kind, variant.fill, variant.trajectory)
-    record_dir = Path(out_dir) / sim_id
+    config = config or SimConfig()
+    pour = _resolve(variant_id, config, preset, pourer, target)
+    record_dir = Path(out_dir) / pour.sim_id
     if is_complete(record_dir):
-        _check_same_settings(record_dir, spec, frames, fps, pourer or variant.pourer, target or variant.target)
+        _check_same_settings(record_dir, pour, _resolved_config(config, pour.preset))
         return record_dir
-
-    scene = build_scene(variant, spec.dx_m, pourer=pourer_c, target=target_c, min_cells=min_cells)
-    run = _Run(scene, spec, fps, arch)
-    variant_meta = dict(variant.as_dict(), pourer=pourer_c.kind, target=target_c.kind,
-                        pourer_source=str(pourer or variant.pourer), target_source=str(target or variant.target))
-    fingerprint = _fingerprint(sim_id, variant_meta, spec, frames, fps, run.solver.arch, scene.shape)
-    ckpt_path = record_dir / CHECKPOINT_DIR / CHECKPOINT_NAME
-    saved = _load_checkpoint(ckpt_path, fingerprint)
+    scene = build_scene(pour.variant, pour.preset.dx_m, pourer=pour.pourer, target=pour.target,
+                        min_cells=min_cells)
+    run = _Run(scene, pour.preset, config)
+    fingerprint = checkpoint.fingerprint(sim_id=pour.sim_id, variant=pour.variant_meta,
+                                         preset=asdict(pour.preset), frames=pour.frames, fps=pour.fps,
+                                         config=_physics(_resolved_config(config, pour.preset)),
+                                         arch=run.solver.arch,
+                                         shape=list(scene.shape))
+    state = _start_or_resume(run, record_dir, fingerprint)
     started = time.perf_counter()
+    _simulate_frames(run, record_dir, pour, state, fingerprint, config.checkpoint_every, started, progress)
+    state.wall_time_s += time.perf_counter() - started
+    _write_record(record_dir, run, pour, state, _resolved_config(config, pour.preset), seed)
+    checkpoint.remove(record_dir)
+    return record_dir
+
+
+def _start_or_resume(run: _Run, record_dir: Path, fingerprint: str) -> checkpoint.Progress:
+    """The progress to go on from: the checkpoint's (its state loaded into the solver) when
+    one matches, else frame -1 in a freshly emptied record folder."""
+    saved = checkpoint.load(record_dir, fingerprint)
     if saved is not None:
-        run.solver.load_state_dict({k[len("solver:"):]: v for k, v in saved.items() if k.startswith("solver:")})
-        first = int(saved["frame"]) + 1
-        rows = [tuple(r) for r in saved["rows"].tolist()]
-        v0, wall_before = float(saved["v0_m3"]), float(saved["wall_time_s"])
+        solver_state, state = saved
+        run.solver.load_state_dict(solver_state)
     else:
         prepare_record_dir(record_dir)
-        first, rows, wall_before = 0, [], 0.0
-        v0 = run.solver.liquid_volume_m3()
+        state = checkpoint.Progress(v0_m3=run.solver.liquid_volume_m3())
     (record_dir / "liquid").mkdir(parents=True, exist_ok=True)
+    return state
 
-    bar = _progress_bar(frames, first, sim_id, disable=not progress)
+
+def _simulate_frames(run: _Run, record_dir: Path, pour: _Pour, state: checkpoint.Progress, fingerprint: str,
+                     checkpoint_every: int, started: float, progress: bool) -> None:
+    """Frames state.frame + 1 .. frames - 1: step, write the liquid surface and the row of
+    volumes; checkpoint every ``checkpoint_every`` frames (not at the first or last)."""
+    from pourgen.sim.solver import SimulationBlowUp
+
+    frames, fps = pour.frames, pour.fps
+    bar = _progress_bar(frames, state.frame + 1, pour.sim_id, disable=not progress)
     try:
-        for frame in range(first, frames):
+        for frame in range(state.frame + 1, frames):
             if frame > 0:
                 try:
                     run.advance_frame(frame)
                 except SimulationBlowUp as exc:
-                    raise SimulationBlowUp(f"{sim_id}, frame {frame}: {exc}") from exc
+                    raise SimulationBlowUp(f"{pour.sim_id}, frame {frame}: {exc}") from exc
             write_ply(run.surface(), record_dir / "liquid" / frame_name(frame, "ply"))
-            rows.append((frame, frame / fps, *run.volumes(frame)))
+            state.rows.append((frame, frame / fps, *run.volumes(frame)))
+            state.frame = frame
             if checkpoint_every and frame % checkpoint_every == 0 and 0 < frame < frames - 1:
-                _save_checkpoint(ckpt_path, run, frame, rows, v0,
-                                 wall_before + time.perf_counter() - started, fingerprint)
+                saved = checkpoint.Progress(state.frame, state.rows, state.v0_m3,
+                                            state.wall_time_s + time.perf_counter() - started)
+                checkpoint.save(record_dir, run.solver.state_dict(), saved, fingerprint)
             bar.update(1)
             bar.set_postfix_str(f"{(frame + 1) / fps:.2f}/{frames / fps:.2f} s simulated")
     finally:
         bar.close()
 
+
+def _write_record(record_dir: Path, run: _Run, pour: _Pour, state: checkpoint.Progress,
+                  config: dict[str, Any], seed: int) -> None:
+    """Containers, poses, volumes.csv, then meta.json (last: it marks the record complete)."""
+    scene, spec, frames, fps = run.scene, pour.preset, pour.frames, pour.fps
     _write_containers(record_dir, scene, frames, fps)
-    write_volumes_csv(record_dir / "volumes.csv", rows)
-    totals = np.array([sum(r[2:]) for r in rows])
-    meta = {
-        "sim_id": sim_id,
-        "variant": variant_meta,
+    write_volumes_csv(record_dir / "volumes.csv", state.rows)
+    v0 = state.v0_m3
+    totals = np.array([sum(r[2:6]) for r in state.rows])
+    pourer_c, target_c = pour.pourer, pour.target
+    write_meta(record_dir, {
+        "sim_id": pour.sim_id,
+        "variant": pour.variant_meta,
+        "config": config,
         "preset": spec.name,
         "preset_settings": asdict(spec),
         "fps": fps,
@@ -359,30 +372,29 @@ def simulate_variant(
         "pourer_fill_height_m": run.fill_level_z_m - pourer_c.cavity.floor_z_m,
         "target_inner_volume_m3": target_c.inner_volume_m3,
         "initial_volume_m3": v0,
-        "nominal_fill_volume_m3": variant.fill * pourer_c.inner_volume_m3,
+        "nominal_fill_volume_m3": pour.variant.fill * pourer_c.inner_volume_m3,
         "mass_drift": float(totals[-1] / v0 - 1.0),
         "max_abs_mass_drift": float(np.abs(totals / v0 - 1.0).max()),
         "spill_layer_m": SPILL_LAYER_CELLS * scene.dx_m,
         "wall_margin_m": spec.wall_margin_cells * scene.dx_m,
         "containers": ["pourer", "target"],
         "arch": run.solver.arch,
-        "seed": 0,
-        "wall_time_s": wall_before + time.perf_counter() - started,
-    }
-    write_meta(record_dir, meta)
-    shutil.rmtree(record_dir / CHECKPOINT_DIR, ignore_errors=True)
-    return record_dir
+        "seed": seed,
+        "wall_time_s": state.wall_time_s,
+    })
 
 
-def _check_same_settings(record_dir: Path, spec: Preset, frames: int, fps: int, pourer_source: str,
-                         target_source: str) -> None:
+def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) -> None:
     """A UserError when the complete record at ``record_dir`` was simulated with other
-    settings than these (it is kept: another output folder, or deleting it, reruns)."""
+    settings than these (it is kept: another output folder, or deleting it, reruns).
+    Records written before meta.json held the config are compared without it."""
     from pourgen.records import read_meta
 
     meta = read_meta(record_dir)
-    asked = {"preset_settings": asdict(spec), "frames": frames, "fps": fps,
-             "variant.pourer_source": str(pourer_source), "variant.target_source": str(target_source)}
+    asked = {"preset_settings": asdict(pour.preset), "frames": pour.frames, "fps": pour.fps,
+             "variant.pourer_source": pour.pourer_source, "variant.target_source": pour.target_source}
+    if "config" in meta:
+        asked.update({f"config.{k}": v for k, v in _physics(config).items()})
     for key, want in asked.items():
         have = meta
         for part in key.split("."):

@@ -31,8 +31,11 @@ def test_seed_changes_render_seeds_only_where_it_should():
     seeds = [j.params.get("seed") for j in plan_jobs(base) if j.kind == "render"]
     seeds_other = [j.params.get("seed") for j in plan_jobs(other) if j.kind == "render"]
     assert not set(seeds) & set(seeds_other)
-    sims = [j.as_dict() for j in plan_jobs(base) if j.kind == "simulate"]
-    assert sims == [j.as_dict() for j in plan_jobs(other) if j.kind == "simulate"], "physics has no seed"
+    sims = [j.params for j in plan_jobs(base) if j.kind == "simulate"]
+    sims_other = [j.params for j in plan_jobs(other) if j.kind == "simulate"]
+    assert {p["seed"] for p in sims} == {0} and {p["seed"] for p in sims_other} == {1}, \
+        "the dataset seed, recorded in the simulation's meta.json"
+    assert [{**p, "seed": None} for p in sims] == [{**p, "seed": None} for p in sims_other], "physics has no seed"
 
 
 def test_scheduler_orders_retries_and_propagates_failure(tmp_path):

@@ -9,15 +9,26 @@ import numpy as np
 import pytest
 import trimesh
 
+from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
 from pourgen.records import SimulationRecord
 from pourgen.sim import pour
-from pourgen.sim.pour import CHECKPOINT_DIR, CHECKPOINT_NAME, Preset, simulate_variant
+from pourgen.sim.checkpoint import CHECKPOINT_DIR, CHECKPOINT_NAME
+from pourgen.sim.pour import Preset, simulate_variant
 from pourgen.sim.scene import build_scene
 from pourgen.variants import VARIANTS
 
 # a grid coarser than any preset (12.8 mm cells), for runs that only check plumbing
 TINY = Preset("tiny", cells_across_cup=5, lattice_speed_limit=0.1, surface_upsample=1, wall_margin_cells=0.4)
+
+
+def sim(variant_id, out, preset=TINY, min_cells=None, seed=0, **config):
+    """simulate_variant on the CPU, quietly; ``preset`` a name or a Preset, ``config``
+    the other SimConfig values."""
+    grid = preset if isinstance(preset, Preset) else None
+    cfg = SimConfig(arch="cpu", **({} if grid else {"preset": preset}), **config)
+    return simulate_variant(variant_id, out, cfg, preset=grid, min_cells=min_cells, seed=seed,
+                            progress=False)
 
 
 def _volumes(path):
@@ -26,8 +37,7 @@ def _volumes(path):
 
 
 def test_record_layout_matches_the_contract(tmp_path):
-    path = simulate_variant("mug-dog-dish-f90-fast", tmp_path, preset=TINY, duration_s=0.1,
-                            arch="cpu", progress=False)
+    path = sim("mug-dog-dish-f90-fast", tmp_path, duration_s=0.1, seed=7)
     assert path == tmp_path / "mug-dog-dish-f90-fast"
     rec = SimulationRecord.open(path)
     meta = rec.meta
@@ -37,6 +47,8 @@ def test_record_layout_matches_the_contract(tmp_path):
                 "containers", "version", "seed", "sim_id"):
         assert key in meta, key
     assert meta["variant"]["trajectory"] == "fast" and meta["variant"]["fill"] == 0.9
+    assert meta["seed"] == 7, "the seed it was given, not a constant"
+    assert meta["config"] == {**to_dict(SimConfig(arch="cpu", duration_s=0.1)), "preset": "tiny"}
     assert meta["resolution"] == meta["units"]["shape"]
     assert meta["steps_per_frame"] * meta["dt_s"] == pytest.approx(1 / 30)
     poses = rec.poses()
@@ -66,8 +78,7 @@ def test_every_variant_runs_without_breaking_the_solver(tmp_path):
     """
     shape = np.max([build_scene(v, TINY.dx_m).shape for v in VARIANTS], axis=0)
     for v in VARIANTS:
-        path = simulate_variant(v.id, tmp_path, preset=TINY, duration_s=2 / 30, arch="cpu",
-                                progress=False, min_cells=tuple(int(n) for n in shape))
+        path = sim(v.id, tmp_path, duration_s=2 / 30, min_cells=tuple(int(n) for n in shape))
         meta = json.loads((path / "meta.json").read_text())
         assert meta["frames"] == 2 and meta["resolution"] == shape.tolist()
         assert abs(meta["mass_drift"]) < 1e-4, v.id
@@ -78,30 +89,25 @@ def test_every_variant_runs_without_breaking_the_solver(tmp_path):
 
 
 def test_complete_record_is_skipped(tmp_path):
-    path = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
-                            arch="cpu", progress=False)
+    path = sim("cup-bowl-f30-partial", tmp_path, duration_s=1 / 30)
     stamp = (path / "meta.json").stat().st_mtime_ns
-    again = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
-                             arch="cpu", progress=False)
+    again = sim("cup-bowl-f30-partial", tmp_path, duration_s=1 / 30)
     assert again == path and (path / "meta.json").stat().st_mtime_ns == stamp
 
 
 def test_complete_record_with_other_settings_is_refused_and_kept(tmp_path):
-    path = simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=1 / 30,
-                            arch="cpu", progress=False)
+    path = sim("cup-bowl-f30-partial", tmp_path, duration_s=1 / 30)
     before = {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()}
     with pytest.raises(UserError, match="frames = 1, not 2"):
-        simulate_variant("cup-bowl-f30-partial", tmp_path, preset=TINY, duration_s=2 / 30,
-                         arch="cpu", progress=False)
+        sim("cup-bowl-f30-partial", tmp_path, duration_s=2 / 30)
     with pytest.raises(UserError, match="preset_settings"):
-        simulate_variant("cup-bowl-f30-partial", tmp_path, preset="test", duration_s=1 / 30,
-                         arch="cpu", progress=False)
+        sim("cup-bowl-f30-partial", tmp_path, preset="test", duration_s=1 / 30)
     assert {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()} == before
 
 
 def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
-    kwargs = dict(preset=TINY, duration_s=0.5, arch="cpu", checkpoint_every=5, progress=False)
-    whole = simulate_variant("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
+    kwargs = dict(duration_s=0.5, checkpoint_every=5)
+    whole = sim("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
 
     advance = pour._Run.advance_frame
 
@@ -112,13 +118,13 @@ def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
 
     monkeypatch.setattr(pour._Run, "advance_frame", crash_at_12)
     with pytest.raises(KeyboardInterrupt):
-        simulate_variant("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
+        sim("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
     broken = tmp_path / "b" / "cup-bowl-f90-fast"
     assert not (broken / "meta.json").exists()
     with np.load(broken / CHECKPOINT_DIR / CHECKPOINT_NAME) as z:
         assert int(z["frame"]) == 10
     monkeypatch.setattr(pour._Run, "advance_frame", advance)
-    resumed = simulate_variant("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
+    resumed = sim("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
     assert not (resumed / CHECKPOINT_DIR).exists()
 
     files_a = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
@@ -135,20 +141,19 @@ def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
 
 
 def test_stale_checkpoint_from_other_settings_restarts(tmp_path):
-    kwargs = dict(preset=TINY, arch="cpu", checkpoint_every=2, progress=False)
     rec = tmp_path / "cup-bowl-f60-slow"
     (rec / CHECKPOINT_DIR).mkdir(parents=True)
     (rec / CHECKPOINT_DIR / CHECKPOINT_NAME).write_bytes(b"not a checkpoint")
-    path = simulate_variant("cup-bowl-f60-slow", tmp_path, duration_s=2 / 30, **kwargs)
+    path = sim("cup-bowl-f60-slow", tmp_path, duration_s=2 / 30, checkpoint_every=2)
     assert SimulationRecord.open(path).frames == 2
 
 
 def test_bad_settings_are_user_errors(tmp_path):
-    with pytest.raises(UserError, match="preset"):
-        simulate_variant("cup-bowl-f60-slow", tmp_path, preset="huge")
-    with pytest.raises(UserError, match="duration"):
-        simulate_variant("cup-bowl-f60-slow", tmp_path, duration_s=0.0)
-    with pytest.raises(UserError):
+    with pytest.raises(UserError, match="sim.preset = 'huge'"):
+        SimConfig(preset="huge")
+    with pytest.raises(UserError, match="sim.duration_s"):
+        SimConfig(duration_s=0.0)
+    with pytest.raises(UserError, match="cup-vase"):
         simulate_variant("cup-vase-f60-slow", tmp_path)
 
 
@@ -166,8 +171,7 @@ def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
     from pourgen.geometry.spill import spill_tilt_deg
 
     spill_tol_deg = 6.0
-    path = simulate_variant("cup-bowl-f60-slow", tmp_path, preset="test", duration_s=7.5,
-                            arch="cpu", checkpoint_every=0, progress=False)
+    path = sim("cup-bowl-f60-slow", tmp_path, preset="test", duration_s=7.5, checkpoint_every=0)
     meta = json.loads((path / "meta.json").read_text())
     rows = _volumes(path)
     v0 = meta["initial_volume_m3"]
@@ -190,8 +194,7 @@ def test_mug_partial_pour_survives_the_turn_back(tmp_path):
     (t = 7.0 s) to 7.6 s: as the mug turned back, a film on its wall once flickered
     between interface and gas until the density blew up (at 7.38 s). It must run through,
     keep the four volumes summing to the initial one, and hold most liquid in the bowl."""
-    path = simulate_variant("mug-bowl-f60-partial", tmp_path, preset="quick", duration_s=7.6,
-                            arch="cpu", checkpoint_every=0, progress=False)
+    path = sim("mug-bowl-f60-partial", tmp_path, preset="quick", duration_s=7.6, checkpoint_every=0)
     meta = json.loads((path / "meta.json").read_text())
     rows = _volumes(path)
     v0 = meta["initial_volume_m3"]
