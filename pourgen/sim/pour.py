@@ -10,7 +10,8 @@ Volumes per frame (m^3, liquid at reference density): ``pourer_m3`` in the poure
 cavity at its pose then, ``target_m3`` in the target's cavity, ``spilled_m3`` outside
 both within ``SPILL_LAYER_CELLS`` cells of the table, ``flight_m3`` the rest. The four
 add up to the solver's total liquid volume, so their sum against the initial volume
-is the solver's mass drift (float32 rounding; stated in ``meta.json``).
+is the solver's mass drift (float32 rounding; stated in ``meta.json``). ``meta.json``'s
+``coherence`` says in how many pieces the liquid flies (:mod:`pourgen.sim.coherence`).
 
 Every ``checkpoint_every`` frames the solver's state, the frame index and the volume
 rows so far go to ``.checkpoint/state.npz`` (:mod:`pourgen.sim.checkpoint`); a rerun
@@ -46,6 +47,8 @@ from pourgen.records import (
     write_volumes_csv,
 )
 from pourgen.sim import checkpoint
+from pourgen.sim.coherence import Body, liquid_coherence
+from pourgen.sim.coherence import summary as coherence_summary
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
 from pourgen.units import Units
@@ -156,7 +159,8 @@ class _Run:
         dx, lo = scene.dx_m, scene.domain_lo_m
         s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky)
         pourer_solid = collision_mesh(scene.pourer, preset)
-        s.add_static_obstacle(collision_mesh(scene.target, preset), scene.target_pose)
+        self.target_solid = collision_mesh(scene.target, preset)
+        s.add_static_obstacle(self.target_solid, scene.target_pose)
         s.add_moving_obstacle("pourer", pourer_solid, scene.pourer_pose(0.0))
         # the upright pourer's walls at the cell centres, to fill only free cavity cells (the
         # solver's own voxelisation may take a few more wall cells; it drops liquid there)
@@ -166,6 +170,7 @@ class _Run:
         liquid, self.fill_level_z_m = scene.initial_liquid(solid)
         s.add_liquid_mask(liquid)
         self.solver = s
+        self.pourer_solid = pourer_solid
         self.centres = scene.cell_centres()
         self.target_mask = scene.cavity_mask(scene.target, scene.target_pose, self.centres)
         self.spill_mask = scene.spill_mask(self.centres) & ~self.target_mask
@@ -201,6 +206,14 @@ class _Run:
         target = volume(self.target_mask & ~pourer_mask)
         spilled = volume(self.spill_mask & ~pourer_mask)
         return pourer, target, total - pourer - target - spilled, spilled
+
+    def coherence(self, record_dir: Path, frames: int) -> list:
+        """The airborne liquid's pieces in each frame written (:mod:`pourgen.sim.coherence`)."""
+        sc, fps = self.scene, self.fps
+        bodies = [(Body.from_meshes(sc.pourer.cavity, self.pourer_solid), [sc.pourer_pose(k / fps) for k in range(frames)]),
+                  (Body.from_meshes(sc.target.cavity, self.target_solid), [sc.target_pose] * frames)]
+        paths = [record_dir / "liquid" / frame_name(k, "ply") for k in range(frames)]
+        return liquid_coherence(paths, bodies, SPILL_LAYER_CELLS * sc.dx_m)
 
     def surface(self):
         from pourgen.sim.lattice import CELL_SOLID
@@ -348,6 +361,7 @@ def _write_record(record_dir: Path, run: _Run, pour: _Pour, state: checkpoint.Pr
     write_volumes_csv(record_dir / "volumes.csv", state.rows)
     v0 = state.v0_m3
     totals = np.array([sum(r[2:6]) for r in state.rows])
+    flight_share = np.array([r[4] for r in state.rows]) / v0
     pourer_c, target_c = pour.pourer, pour.target
     write_meta(record_dir, {
         "sim_id": pour.sim_id,
@@ -377,6 +391,7 @@ def _write_record(record_dir: Path, run: _Run, pour: _Pour, state: checkpoint.Pr
         "max_abs_mass_drift": float(np.abs(totals / v0 - 1.0).max()),
         "spill_layer_m": SPILL_LAYER_CELLS * scene.dx_m,
         "wall_margin_m": spec.wall_margin_cells * scene.dx_m,
+        "coherence": coherence_summary(run.coherence(record_dir, frames), flight_share),
         "containers": ["pourer", "target"],
         "arch": run.solver.arch,
         "seed": seed,
