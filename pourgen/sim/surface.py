@@ -1,14 +1,32 @@
 """The liquid's surface per frame: marching cubes on the fill field, smoothed, in metres.
 
 The solver's fill field is 1 in liquid, 0 in gas and fractional in the one-cell
-interface. Its 0.5 level set is the free surface, but taken as it is it shows the grid:
+interface. Where the liquid is resolved (blocks of full cells and the cells around
+them) its 0.5 level set is the free surface, but taken as it is it shows the grid:
 binary stretches step from cell to cell. So the field is first blurred a little
-(Gaussian, 0.7 cell), except where the blur would turn a liquid cell to gas (a stream
-or droplet one cell across), which keeps its fill; on coarse grids it is then sampled
-at twice the resolution (trilinear), which gives thin features enough vertices for the
-last step, Taubin's lambda|mu smoothing, which removes what is left of the stepping
-without shrinking the volume. On a 20-degree staircase of 0/1 cells the surface's
-normals end up within 9 degrees of the plane's (median), from 25 unsmoothed.
+(Gaussian, 0.7 cell), except where the blur would turn a liquid cell to gas, which
+keeps its fill; on coarse grids it is then sampled at twice the resolution
+(trilinear), which gives thin features enough vertices for the last step, Taubin's
+lambda|mu smoothing, which removes what is left of the stepping without shrinking the
+volume. On a 20-degree staircase of 0/1 cells the surface's normals end up within 9
+degrees of the plane's (median), from 25 unsmoothed.
+
+Liquid thinner than that (a stream or film a cell or two across, which the solver holds
+as a chain of partly filled cells around at most a line of full ones) has no half-full
+level to speak of: the 0.5 level keeps the fuller cells as beads and drops the rest
+(on a quick-preset pour, 39 % of the liquid in flight and 57 % of that in the target
+were left in the mesh). It is drawn from a skeleton instead (:func:`thin_field`, a
+particle skinning of the thin part): each such cell a node, joined to its liquid
+neighbours by paths of marching-grid samples, with tubes around them whose radius holds
+the cell's fill. That keeps what the solver holds connected where it is connected, with
+its volume (within a few % on straight chains and drops; staircases of diagonal chains
+come out up to a third too large, films of low fill and blocks of thin cells, where the
+tubes merge, up to twice). On a quick pour the mesh holds 97 % of the solver's volume in
+the pourer, 105 % in the target and 102 % in flight (medians over the frames). The tubes are smoothed with
+the rest and then given back the volume smoothing takes from anything a few samples
+across. A field of thin liquid rather than a sub-cell (PLIC-like) reconstruction: the
+fill says how much liquid a cell holds, not where in it, and tubes through the cell
+centres are the guess that joins neighbours.
 
 Next to walls the fill is 0 in the solid cells, which would leave the surface at the
 voxels' faces, up to half a cell off the real wall, with a gap a renderer would show.
@@ -19,18 +37,23 @@ without pushing it through a wall only a cell thick.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
 import trimesh
 from scipy import ndimage
-from skimage.measure import marching_cubes
+from skimage.measure import find_contours, marching_cubes
 
 from pourgen.records import atomic_write_bytes
 
 LEVEL = 0.5
 WALL_SHARE = 0.4  # solid cells take this share of their liquid neighbours' fill
+FULL = 0.999  # a cell this full is bulk liquid (the solver's fluid cells read 1)
+MIN_THIN_FILL = 0.05  # thinner liquid is left to the blurred field (mist; no hair-thin tubes)
 _CROSS = ndimage.generate_binary_structure(3, 1)
+_CUBE = np.ones((3, 3, 3), dtype=bool)
+_OFFSETS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=np.int64) - 1  # (26, 3)
 
 
 def extend_into_solid(fill: np.ndarray, solid: np.ndarray) -> np.ndarray:
@@ -38,6 +61,108 @@ def extend_into_solid(fill: np.ndarray, solid: np.ndarray) -> np.ndarray:
     fluid_only = np.where(solid, 0.0, fill)
     grown = ndimage.grey_dilation(fluid_only, footprint=_CROSS, mode="constant", cval=0.0)
     return np.where(solid, WALL_SHARE * grown, fill)
+
+
+def thin_liquid(fill: np.ndarray) -> np.ndarray:
+    """(nx, ny, nz) bool: liquid the grid does not resolve, all but the resolved bulk.
+
+    The resolved bulk is every block of 2 x 2 x 2 full cells and the cells around it:
+    there the half-full level is the surface. Elsewhere (a stream, film or drop a cell or
+    two across, held as partly filled cells around at most a line of full ones) the
+    liquid is drawn by its skeleton (:func:`thin_field`).
+    """
+    core = ndimage.binary_opening(fill >= FULL, structure=np.ones((2, 2, 2), dtype=bool))
+    resolved = ndimage.binary_dilation(core, structure=_CUBE)
+    return (fill >= MIN_THIN_FILL) & ~resolved
+
+
+@functools.cache
+def _profile_tables(upsample: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(radius, tube cross-section, lone-point volume) of the skeleton field, in samples.
+
+    Around a skeleton of samples the field is 0.5 + 0.5 (R - d), d the distance to the
+    nearest skeleton sample: marching cubes puts the surface about R from it. What it
+    encloses, per sample of a straight run (an area, from marching squares on a slice) and
+    around a lone sample (a volume), is measured here once on the sample grid itself, so
+    that radii can be chosen to hold a cell's fill exactly.
+    """
+    radius = np.linspace(0.0, 6.0, 121)
+    area, point = np.zeros_like(radius), np.zeros_like(radius)
+    axis = np.arange(-8, 9, dtype=np.float64)
+    x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
+    d2, d3 = np.hypot(x[:, :, 8], y[:, :, 8]), np.sqrt(x * x + y * y + z * z)
+    for i, r in enumerate(radius[1:], start=1):
+        for c in find_contours(0.5 + 0.5 * (r - d2), LEVEL):
+            area[i] += 0.5 * abs(np.dot(c[:, 0], np.roll(c[:, 1], 1)) - np.dot(c[:, 1], np.roll(c[:, 0], 1)))
+        verts, faces, _, _ = marching_cubes(0.5 + 0.5 * (r - d3), LEVEL, allow_degenerate=False)
+        point[i] = abs(trimesh.Trimesh(verts, faces, process=False).volume)
+    return radius, area, point
+
+
+def thin_field(fill: np.ndarray, thin: np.ndarray, upsample: int) -> np.ndarray:
+    """The thin liquid as tubes on the marching grid: ((n - 1) * upsample + 1,) per axis.
+
+    Sample (u i, u j, u k) is cell (i, j, k)'s centre. Each thin cell is a node of a
+    skeleton joined to its liquid neighbours by paths of samples (axis by axis, so that
+    marching cubes keeps them joined); a diagonal neighbour is joined only when no other
+    liquid cell of their block already links the two. Each thin cell's tubes get the
+    radius whose cross-section (or, alone, whose ball) times the skeleton samples it owns
+    holds its fill, so the tubes carry the solver's volume however thin.
+    """
+    u = upsample
+    shape = tuple((n - 1) * u + 1 for n in fill.shape)
+    nodes = np.argwhere(thin)
+    if len(nodes) == 0:
+        return np.zeros(shape)
+    liquid = fill > 0
+    node_id = np.full(fill.shape, -1, dtype=np.int64)
+    node_id[tuple(nodes.T)] = np.arange(len(nodes))
+    owned = np.ones(len(nodes))  # skeleton samples each node owns: its own, then its paths'
+    paths = []  # (first node, second node or -1, samples (m, L - 1, 3), L)
+    for d in _OFFSETS:
+        nb = nodes + d
+        ok = liquid[tuple(nb.T)]
+        other = node_id[tuple(nb.T)]
+        ok &= (other < 0) | (tuple(d) > (0, 0, 0))  # a pair of thin cells once
+        if np.abs(d).sum() > 1:  # diagonal: only where no third liquid cell of the block links them
+            lo = np.minimum(nodes, nb)
+            for c in np.ndindex(*(np.abs(d) + 1)):
+                cell = lo + np.array(c)
+                if np.any(np.all(cell == nodes, axis=1) | np.all(cell == nb, axis=1)):
+                    continue
+                ok &= ~liquid[tuple(cell.T)]
+        if not ok.any():
+            continue
+        steps = [np.eye(3, dtype=np.int64)[a] * np.sign(d[a]) for a in range(3) for _ in range(u * abs(d[a]))]
+        walk = np.cumsum(steps, axis=0)[:-1]  # (L - 1, 3): the samples between the two nodes
+        a, b = np.nonzero(ok)[0], other[ok]
+        paths.append((a, b, u * nodes[a][:, None, :] + walk[None], len(steps)))
+        share = (len(steps) - 1) / 2.0
+        np.add.at(owned, a, share)
+        np.add.at(owned, b[b >= 0], share)
+    radius, area, point = _profile_tables(u)
+    f = fill[tuple(nodes.T)] * u**3  # fill in samples^3
+    alone = owned == 1.0
+    r_node = np.where(alone, np.interp(f, point, radius), np.interp(f / owned, area, radius))
+    r_field = np.zeros(shape)
+    np.maximum.at(r_field, tuple((u * nodes).T), r_node)
+    for a, b, samples, length in paths:
+        t = np.arange(1, length)
+        r_a = r_node[a][:, None]
+        r_b = np.where(b >= 0, r_node[np.maximum(b, 0)], r_node[a])[:, None]
+        r = np.where(t < length / 2, r_a, np.where(t > length / 2, r_b, 0.5 * (r_a + r_b)))
+        np.maximum.at(r_field, tuple(samples.reshape(-1, 3).T), r.ravel())
+    # distances to the skeleton, only in the box it can reach
+    reach = int(np.ceil(r_field.max())) + 2
+    idx = np.argwhere(r_field > 0)
+    lo = np.maximum(idx.min(axis=0) - reach, 0)
+    hi = np.minimum(idx.max(axis=0) + reach + 1, shape)
+    box = tuple(slice(l, h) for l, h in zip(lo, hi))
+    r_box = r_field[box]
+    dist, near = ndimage.distance_transform_edt(r_box == 0, return_indices=True)
+    out = np.zeros(shape)
+    out[box] = np.clip(0.5 + 0.5 * (r_box[tuple(near)] - dist), 0.0, 1.0)
+    return out
 
 
 def liquid_surface(
@@ -58,31 +183,96 @@ def liquid_surface(
     """
     if upsample not in (1, 2):
         raise ValueError("upsample must be 1 or 2")
-    f = np.asarray(fill, dtype=np.float64)
+    empty = trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+    raw = np.pad(np.asarray(fill, dtype=np.float64), 1)
+    thin = thin_liquid(raw)
+    f = raw
     if solid is not None:
-        f = extend_into_solid(f, np.asarray(solid, dtype=bool))
-    f = np.pad(f, 1)
-    if f.max() < LEVEL:
-        return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
+        f = extend_into_solid(f, np.pad(np.asarray(solid, dtype=bool), 1))
+    f = np.where(thin, 0.0, f)  # thin liquid is drawn by its skeleton (thin_field)
+    if f.max() < LEVEL and not thin.any():
+        return empty
     if sigma_cells > 0:
         blurred = ndimage.gaussian_filter(f, sigma_cells, mode="constant", cval=0.0)
         # a liquid cell the blur would turn to gas (a stream or droplet a cell across) keeps its fill
         f = np.where((f >= LEVEL) & (blurred < LEVEL), f, blurred)
     # only the box around the liquid can hold the level set (a cell of gas all round)
-    near = np.nonzero(f > 1e-3)
+    near = np.nonzero((f > 1e-3) | thin)
     lo = np.maximum(np.array([a.min() for a in near]) - 1, 0)
     hi = np.minimum(np.array([a.max() for a in near]) + 2, f.shape)
-    f = f[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
-    if upsample == 2:  # 2n - 1 samples per axis: the old cell centres and the midpoints
-        n = np.array(f.shape)
-        f = ndimage.zoom(f, (2 * n - 1) / n, order=1, grid_mode=False)
-    verts, faces, _, _ = marching_cubes(f, level=LEVEL, allow_degenerate=False)
+    box = tuple(slice(l, h) for l, h in zip(lo, hi))
+    f, thin, raw = f[box], thin[box], raw[box]
+    if upsample == 2:
+        f = _midpoints(f)
+    tubes = thin_field(raw, thin, upsample) if thin.any() else np.zeros_like(f)
+    field = np.maximum(f, tubes)
+    if field.max() <= LEVEL:
+        return empty
+    verts, faces, _, _ = marching_cubes(field, level=LEVEL, allow_degenerate=False)
     # padded index -> world: one cell of padding, cell centres at +0.5
-    verts = np.asarray(origin_m, dtype=np.float64) + (lo + verts / upsample - 0.5) * dx_m
-    mesh = trimesh.Trimesh(verts, faces[:, ::-1], process=True)
+    origin = np.asarray(origin_m, dtype=np.float64)
+    mesh = trimesh.Trimesh(origin + (lo + verts / upsample - 0.5) * dx_m, faces[:, ::-1], process=True)
     if taubin_iterations > 0 and len(mesh.faces):
-        trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=taubin_iterations)
+        grid = ((mesh.vertices - origin) / dx_m + 0.5 - lo) * upsample
+        on_tube = ndimage.map_coordinates(tubes, grid.T, order=1) >= ndimage.map_coordinates(f, grid.T, order=1)
+        _smooth(mesh, on_tube, taubin_iterations, dx_m / upsample)
     return mesh
+
+
+def _midpoints(f: np.ndarray) -> np.ndarray:
+    """Trilinear samples at the cell centres and every midpoint: 2n - 1 per axis."""
+    out = f
+    for axis in range(3):
+        n = out.shape[axis]
+        shape = list(out.shape)
+        shape[axis] = 2 * n - 1
+        up = np.empty(shape)
+        even = [slice(None)] * 3
+        odd = [slice(None)] * 3
+        even[axis], odd[axis] = slice(0, None, 2), slice(1, None, 2)
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[axis], hi[axis] = slice(0, n - 1), slice(1, n)
+        up[tuple(even)] = out
+        up[tuple(odd)] = 0.5 * (out[tuple(lo)] + out[tuple(hi)])
+        out = up
+    return out
+
+
+def _smooth(mesh: trimesh.Trimesh, on_tube: np.ndarray, iterations: int, spacing_m: float) -> None:
+    """Taubin's lambda|mu smoothing, in place, then the tubes given back what it took.
+
+    Smoothing removes the sample grid's steps without shrinking a surface many samples
+    across, but it does shrink a tube a few samples across. So each connected piece's
+    volume is restored afterwards by moving its tube vertices (on_tube: (n,) bool) along
+    their normals by the one offset that returns the piece to its volume before.
+    spacing_m: the marching grid's sample spacing.
+    """
+    if not on_tube.any():
+        trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=iterations)
+        return
+    before = _piece_volumes(mesh)
+    trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=iterations)
+    labels = before[0]
+    for _ in range(3):  # the offset changes the area and the normals: later passes take up the rest
+        _, after = _piece_volumes(mesh, labels)
+        normals = mesh.vertex_normals
+        areas = np.zeros(len(mesh.vertices))
+        np.add.at(areas, mesh.faces.ravel(), np.repeat(mesh.area_faces / 3.0, 3))
+        tube_area = np.bincount(labels, weights=np.where(on_tube, areas, 0.0), minlength=len(after))
+        offset = np.where(tube_area > 0, (before[1] - after) / np.maximum(tube_area, 1e-30), 0.0)
+        # at most half a sample a pass: a drop a sample across, smoothed to a point, stays one
+        offset = np.clip(offset, -0.5 * spacing_m, 0.5 * spacing_m)
+        mesh.vertices = mesh.vertices + np.where(on_tube, offset[labels], 0.0)[:, None] * normals
+
+
+def _piece_volumes(mesh: trimesh.Trimesh, labels: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(vertex -> connected piece (n,), each piece's enclosed volume) of a closed mesh."""
+    if labels is None:
+        labels = trimesh.graph.connected_component_labels(mesh.edges_unique, node_count=len(mesh.vertices))
+    tri = mesh.vertices[mesh.faces]
+    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    return labels, np.bincount(labels[mesh.faces[:, 0]], weights=signed, minlength=labels.max() + 1)
 
 
 def ply_bytes(mesh: trimesh.Trimesh) -> bytes:

@@ -97,3 +97,72 @@ def test_ply_is_deterministic_and_reads_back(tmp_path):
     mesh = liquid_surface(fill, ORIGIN, DX)
     assert np.allclose(back.vertices, mesh.vertices, atol=1e-7)
     assert np.array_equal(back.faces, mesh.faces)
+
+
+def test_under_resolved_liquid_keeps_its_volume_in_one_piece():
+    # chains of partly filled cells, straight and diagonal, and a lone drop: the solver's
+    # picture of a stream thinner than a cell; the half-full level would keep none of it
+    for fill_value in (0.2, 0.5, 0.8):
+        straight = np.zeros((9, 9, 24), dtype=np.float32)
+        straight[4, 4, 2:22] = fill_value
+        diagonal = np.zeros((26, 26, 9), dtype=np.float32)
+        for i in range(2, 24):
+            diagonal[i, i, 4] = fill_value
+        drop = np.zeros((9, 9, 9), dtype=np.float32)
+        drop[4, 4, 4] = fill_value
+        for fill, tol in ((straight, 0.05), (diagonal, 0.35), (drop, 0.1)):
+            mesh = liquid_surface(fill, ORIGIN, DX)
+            assert len(mesh.split(only_watertight=False)) == 1, fill_value
+            assert mesh.volume == pytest.approx(fill.sum() * DX**3, rel=tol), fill_value
+
+
+def test_a_half_full_blob_with_no_full_cell_is_drawn_closed_in_one_piece():
+    # no sample of the field passes the half-full level: the skeleton draws it all (a
+    # block of thin cells comes out larger than its fill: the tubes between neighbours
+    # merge; see the module's docstring)
+    blob = np.zeros((8, 8, 8), dtype=np.float32)
+    blob[2:6, 2:6, 2:6] = 0.5
+    for upsample in (1, 2):
+        mesh = liquid_surface(blob, ORIGIN, DX, sigma_cells=0, upsample=upsample)
+        assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+        assert blob.sum() * DX**3 < mesh.volume < 3 * blob.sum() * DX**3
+
+
+@pytest.mark.slow
+def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
+    """cup-bowl-f90-fast on the test grid while its stream falls (frames 57-75): the mesh's
+    volume in the pourer, the target and in flight within 10 % of the solver's (volumes.csv's
+    sums), every region holding over 2 % of the liquid; summed over the frames, and each
+    frame within 20 %."""
+    from pourgen.config import SimConfig
+    from pourgen.sim import coherence
+    from pourgen.sim.lattice import CELL_SOLID
+    from pourgen.sim.pour import _Run, get_preset
+    from pourgen.sim.scene import build_scene
+    from pourgen.variants import get_variant
+
+    preset = get_preset("test")
+    scene = build_scene(get_variant("cup-bowl-f90-fast"), preset.dx_m)
+    run = _Run(scene, preset, SimConfig(arch="cpu", preset="test"))
+    v0 = run.solver.liquid_volume_m3()
+    sums = {name: [0.0, 0.0] for name in ("pourer", "target", "flight")}
+    for frame in range(1, 76):
+        run.advance_frame(frame)
+        if frame < 57 or frame % 3:
+            continue
+        pourer, target, flight, spilled = run.volumes(frame)
+        pourer_mask = scene.cavity_mask(scene.pourer, scene.pourer_pose(frame / run.fps), run.centres)
+        regions = {"pourer": pourer_mask, "target": run.target_mask & ~pourer_mask,
+                   "spilled": run.spill_mask & ~pourer_mask}
+        regions["flight"] = ~(regions["pourer"] | regions["target"] | regions["spilled"])
+        solid = run.solver.cell_types() == CELL_SOLID
+        mesh_vols = coherence.region_volumes(coherence.fill_mesh(run.surface()), regions, scene.domain_lo_m,
+                                             scene.dx_m, exclude=solid)
+        for name, solver_vol in (("pourer", pourer), ("target", target), ("flight", flight)):
+            if solver_vol > 0.02 * v0:
+                assert mesh_vols[name] == pytest.approx(solver_vol, rel=0.2), (frame, name)
+                sums[name][0] += mesh_vols[name]
+                sums[name][1] += solver_vol
+    assert sums["flight"][1] > 0 and sums["target"][1] > 0
+    for name, (mesh_sum, solver_sum) in sums.items():
+        assert mesh_sum == pytest.approx(solver_sum, rel=0.1), name
