@@ -19,10 +19,14 @@ were left in the mesh). It is drawn from a skeleton instead (:func:`thin_field`,
 particle skinning of the thin part): each such cell a node, joined to its liquid
 neighbours by paths of marching-grid samples, with tubes around them whose radius holds
 the cell's fill. That keeps what the solver holds connected where it is connected, with
-its volume (within a few % on straight chains and drops; staircases of diagonal chains
-come out up to a third too large, films of low fill and blocks of thin cells, where the
-tubes merge, up to twice). On a quick pour the mesh holds 97 % of the solver's volume in
-the pourer, 105 % in the target and 102 % in flight (medians over the frames). The tubes are smoothed with
+its volume. A film a cell thick (squares of liquid cells with no liquid square beside
+them) also joins its four cells' face-centre sample, so that it is a sheet 2 R thick
+rather than a net of tubes. Within a few % on straight chains, drops and flat films;
+staircases of diagonal chains come out up to a third too large where thinnest (their
+corners), and a block of thin cells, where the tubes merge, up to twice. On the quick
+cup-bowl-f90-fast pour the mesh holds 97 % of the solver's volume in the pourer, 108 %
+in the target and 105 % in flight (medians over the frames with the region holding over
+2 % of the liquid). The tubes are smoothed with
 the rest and then given back the volume smoothing takes from anything a few samples
 across. A field of thin liquid rather than a sub-cell (PLIC-like) reconstruction: the
 fill says how much liquid a cell holds, not where in it, and tubes through the cell
@@ -100,7 +104,7 @@ def _profile_tables(upsample: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def thin_field(fill: np.ndarray, thin: np.ndarray, upsample: int) -> np.ndarray:
-    """The thin liquid as tubes on the marching grid: ((n - 1) * upsample + 1,) per axis.
+    """The thin liquid as tubes and films on the marching grid: ((n - 1) * upsample + 1,) per axis.
 
     Sample (u i, u j, u k) is cell (i, j, k)'s centre. Each thin cell is a node of a
     skeleton joined to its liquid neighbours by paths of samples (axis by axis, so that
@@ -140,12 +144,26 @@ def thin_field(fill: np.ndarray, thin: np.ndarray, upsample: int) -> np.ndarray:
         share = (len(steps) - 1) / 2.0
         np.add.at(owned, a, share)
         np.add.at(owned, b[b >= 0], share)
+    films = _film_squares(liquid, thin) if u == 2 else []
+    in_film = np.zeros(len(nodes), dtype=bool)
+    for corners, _ in films:  # a film's face-centre sample is shared by its four cells
+        for c in corners:
+            ids = node_id[tuple(c.T)]
+            np.add.at(owned, ids[ids >= 0], 0.25)
+            in_film[ids[ids >= 0]] = True
     radius, area, point = _profile_tables(u)
     f = fill[tuple(nodes.T)] * u**3  # fill in samples^3
     alone = owned == 1.0
     r_node = np.where(alone, np.interp(f, point, radius), np.interp(f / owned, area, radius))
+    # a film's samples make a sheet 2 R thick: R samples of it per sample holds half the fill
+    r_node = np.where(in_film, np.minimum(0.5 * f / owned, radius[-1]), r_node)
     r_field = np.zeros(shape)
     np.maximum.at(r_field, tuple((u * nodes).T), r_node)
+    for corners, centre in films:
+        ids = np.stack([node_id[tuple(c.T)] for c in corners])  # (4, m)
+        r = np.where(ids >= 0, r_node[np.maximum(ids, 0)], 0.0)
+        r_mean = r.sum(axis=0) / np.maximum((ids >= 0).sum(axis=0), 1)
+        np.maximum.at(r_field, tuple(centre.T), r_mean)
     for a, b, samples, length in paths:
         t = np.arange(1, length)
         r_a = r_node[a][:, None]
@@ -163,6 +181,39 @@ def thin_field(fill: np.ndarray, thin: np.ndarray, upsample: int) -> np.ndarray:
     out = np.zeros(shape)
     out[box] = np.clip(0.5 + 0.5 * (r_box[tuple(near)] - dist), 0.0, 1.0)
     return out
+
+
+def _film_squares(liquid: np.ndarray, thin: np.ndarray) -> list[tuple[list[np.ndarray], np.ndarray]]:
+    """Squares of four liquid cells, one thin at least, with neither side a square of
+    liquid too (a film a cell thick, not the inside of a block): per orientation, the
+    four corner cells ((m, 3) each) and the face-centre samples ((m, 3), doubled grid)."""
+    out = []
+    for normal in range(3):
+        a, b = [ax for ax in range(3) if ax != normal]
+        ea, eb = np.eye(3, dtype=np.int64)[a], np.eye(3, dtype=np.int64)[b]
+        full4 = np.logical_and.reduce(_square_corners(liquid, a, b))
+        any_thin = np.logical_or.reduce(_square_corners(thin, a, b))
+        side = np.zeros_like(full4)  # a square of liquid above or below it
+        lo_s, hi_s = [slice(None)] * 3, [slice(None)] * 3
+        lo_s[normal], hi_s[normal] = slice(0, -1), slice(1, None)
+        side[tuple(lo_s)] |= full4[tuple(hi_s)]
+        side[tuple(hi_s)] |= full4[tuple(lo_s)]
+        corner = np.argwhere(full4 & any_thin & ~side)
+        if len(corner):
+            out.append(([corner, corner + ea, corner + eb, corner + ea + eb], 2 * corner + ea + eb))
+    return out
+
+
+def _square_corners(mask: np.ndarray, a: int, b: int) -> list[np.ndarray]:
+    """The four corners of every square of cells in the a-b planes: 4 arrays one shorter along a and b."""
+    n = mask.shape
+    parts = []
+    for da, db in ((0, 0), (1, 0), (0, 1), (1, 1)):
+        s_ = [slice(None)] * 3
+        s_[a] = slice(da, n[a] - 1 + da)
+        s_[b] = slice(db, n[b] - 1 + db)
+        parts.append(mask[tuple(s_)])
+    return parts
 
 
 def liquid_surface(

@@ -100,8 +100,9 @@ def test_ply_is_deterministic_and_reads_back(tmp_path):
 
 
 def test_under_resolved_liquid_keeps_its_volume_in_one_piece():
-    # chains of partly filled cells, straight and diagonal, and a lone drop: the solver's
-    # picture of a stream thinner than a cell; the half-full level would keep none of it
+    # chains of partly filled cells, straight and diagonal, a lone drop and a film: the
+    # solver's picture of a stream or sheet thinner than a cell; the half-full level
+    # would keep none of it
     for fill_value in (0.2, 0.5, 0.8):
         straight = np.zeros((9, 9, 24), dtype=np.float32)
         straight[4, 4, 2:22] = fill_value
@@ -110,7 +111,9 @@ def test_under_resolved_liquid_keeps_its_volume_in_one_piece():
             diagonal[i, i, 4] = fill_value
         drop = np.zeros((9, 9, 9), dtype=np.float32)
         drop[4, 4, 4] = fill_value
-        for fill, tol in ((straight, 0.05), (diagonal, 0.35), (drop, 0.1)):
+        film = np.zeros((9, 24, 24), dtype=np.float32)  # a sheet a cell thick, fill_value of a cell
+        film[4, 2:22, 2:22] = fill_value
+        for fill, tol in ((straight, 0.05), (diagonal, 0.35), (drop, 0.1), (film, 0.1)):
             mesh = liquid_surface(fill, ORIGIN, DX)
             assert len(mesh.split(only_watertight=False)) == 1, fill_value
             assert mesh.volume == pytest.approx(fill.sum() * DX**3, rel=tol), fill_value
