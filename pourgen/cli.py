@@ -16,7 +16,7 @@ from pathlib import Path
 import click
 
 from pourgen import __version__
-from pourgen.config import SimConfig
+from pourgen.config import DatasetConfig, RenderConfig, SimConfig
 from pourgen.errors import SimulationBlowUp, StageUnavailable, UserError
 
 # Which extra installs the third-party modules a stage needs.
@@ -25,18 +25,25 @@ _EXTRAS = {"taichi": "sim", "skimage": "sim", "trimesh": "sim", "scipy": "sim", 
            "matplotlib": "train", "ray": "ray"}
 
 
+class InternalError(Exception):
+    """A defect of pourgen itself (not the user's input): reported as a bug, exit code 1."""
+
+
 def stage(module: str, attr: str):
-    """The library function ``module.attr``, or a StageUnavailable naming what to install."""
+    """The library function ``module.attr``; a StageUnavailable naming what to install when
+    an optional third-party package is missing; an InternalError when pourgen's own code
+    does not import (a bug, not something to install)."""
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as exc:
         missing = (exc.name or "").split(".")[0]
-        if missing in ("pourgen", "train") or (exc.name or "").startswith(module.split(".")[0]):
-            raise StageUnavailable(f"{module} is not part of this pourgen version yet") from None
+        if missing in ("pourgen", "train"):
+            raise InternalError(f"cannot import {module}: {exc}") from exc
         extra = _EXTRAS.get(missing, "sim,render,train")
-        raise StageUnavailable(
-            f"{module} needs the Python package {missing!r}: pip install 'pourgen[{extra}]'"
-        ) from None
+        raise StageUnavailable(f"{module} needs the Python package {missing!r}: pip install 'pourgen[{extra}]'") \
+            from None
+    except ImportError as exc:  # a name missing inside pourgen's own modules
+        raise InternalError(f"cannot import {module}: {exc}") from exc
     return getattr(mod, attr)
 
 
@@ -139,68 +146,106 @@ def simulate(variant_ids, out_dir, preset, duration_s, arch, checkpoint_every, o
         click.echo(f"simulated {variant.id} -> {path}")
 
 
+def _executor_options(f):
+    """--executor, --address, --workers, --retries: how a plan's jobs run."""
+    from pourgen.pipeline.executors import EXECUTORS
+
+    for option in reversed([
+        click.option("--executor", type=click.Choice(EXECUTORS), default="local", show_default=True,
+                     help="local: worker processes here; ray: a Ray cluster; inline: this process."),
+        click.option("--address", default=None, help="Ray cluster address (with --executor ray)."),
+        click.option("--workers", type=int, default=None, help="Worker processes (default: the CPU cores)."),
+        click.option("--retries", type=int, default=2, show_default=True, help="Retries of a failing job."),
+    ]):
+        f = option(f)
+    return f
+
+
+def _finish(summary) -> None:
+    """Print the run's report; failed jobs end the command with the exit code of their
+    kind (:data:`pourgen.errors.CLI_EXIT`): a full disk or bad input 2, a blow-up 3, else 1."""
+    from pourgen.errors import DiskFull
+
+    click.echo(summary.report())
+    by_kind: dict[str, list] = {}
+    for f in summary.failed:
+        by_kind.setdefault(f.kind, []).append(f)
+    if "disk-full" in by_kind:
+        raise DiskFull(f"disk full: {len(by_kind['disk-full'])} job(s) could not write; complete records "
+                       "are kept, free space and rerun to finish")
+    for kind, error in (("bad-input", UserError), ("blow-up", SimulationBlowUp)):
+        if kind in by_kind:
+            first = by_kind[kind][0]
+            raise error(f"{len(by_kind[kind])} job(s) failed ({kind}), first {first.key}: {first.error}")
+    if summary.failed:
+        sys.exit(1)
+
+
 @cli.command()
 @click.argument("sim_dirs", nargs=-1, required=True, metavar="SIM...")
-@click.option("-o", "--out", "out_dir", required=True, help="Folder for the RenderRecords.")
-@click.option("-n", "n", type=int, default=1, show_default=True, help="Sequences to render per simulation.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the render variables.")
-@click.option("--width", type=int, default=400, show_default=True)
-@click.option("--height", type=int, default=300, show_default=True)
-@click.option("--negative-share", type=float, default=0.0, show_default=True,
-              help="Probability of a sequence rendered without liquid.")
-@click.option("--viewpoints", type=click.Choice(["all", "paper"]), default="all", show_default=True,
+@click.option("-o", "--out", "out_dir", required=True, help="Dataset folder for the renders and their index.")
+@click.option("-n", "n", type=int, default=_default(RenderConfig, "renders_per_sim"), show_default=True,
+              help="Sequences to render per simulation.")
+@click.option("--seed", type=int, default=_default(DatasetConfig, "seed"), show_default=True,
+              help="Seed of the render variables (as a dataset config's seed).")
+@click.option("--width", type=int, default=_default(RenderConfig, "width"), show_default=True)
+@click.option("--height", type=int, default=_default(RenderConfig, "height"), show_default=True)
+@click.option("--negative-share", type=float, default=_default(RenderConfig, "negative_share"), show_default=True,
+              help="Share of the sequences rendered without liquid.")
+@click.option("--viewpoints", type=click.Choice(_choices(RenderConfig, "viewpoints")),
+              default=_default(RenderConfig, "viewpoints"), show_default=True,
               help="Draw the viewpoint from all 48 or the 6 the paper used.")
-@click.option("--frame-stride", type=int, default=1, show_default=True, help="Render every n-th frame.")
+@click.option("--frame-stride", type=int, default=_default(RenderConfig, "frame_stride"), show_default=True,
+              help="Render every n-th frame.")
+@_executor_options
 @set_option
-def render(sim_dirs, out_dir, n, seed, width, height, negative_share, viewpoints, frame_stride, overrides) -> None:
-    """Render N sequences of each simulation with sampled render variables.
+def render(sim_dirs, out_dir, n, seed, width, height, negative_share, viewpoints, frame_stride, executor, address,
+           workers, retries, overrides) -> None:
+    """Render N sequences of each simulation into a dataset folder, indexed.
 
-    --set fixes a render variable, e.g. --set ior=1.33 --set reflectivity=none
-    --set viewpoint=3. The simulation records are only read, never changed.
+    The same render jobs (ids, negatives, seeds, files) as `pourgen generate` with these
+    settings; resumable, and a rerun with more simulations extends the index.
+    --set render.KEY=VALUE fixes or widens a render variable: render.ior=1.5,
+    render.ior=[1.0,1.33], render.ior=1.0..1.6, render.viewpoint=3,
+    render.background_video='clips/*.mp4'. The simulation records are only read.
     """
-    from pourgen.config import RenderConfig, parse_override
-    from pourgen.records import SimulationRecord
+    from pourgen.config import load_section
 
-    RenderConfig(width=width, height=height, renders_per_sim=n, negative_share=negative_share,
-                 viewpoints=viewpoints, frame_stride=frame_stride)
-    fixed = dict((".".join(k), v) for k, v in map(parse_override, overrides))
-    for sim_dir in sim_dirs:
-        SimulationRecord.open(_dir(sim_dir))
-    render_simulation = stage("pourgen.render.sequence", "render_simulation")
-    for sim_dir in sim_dirs:
-        paths = render_simulation(_dir(sim_dir), _dir(out_dir), n=n, seed=seed, overrides=fixed,
-                                  width=width, height=height, negative_share=negative_share,
-                                  viewpoints=viewpoints, frame_stride=frame_stride)
-        click.echo(f"rendered {len(paths)} sequence(s) of {sim_dir} -> {out_dir}")
+    config = load_section(RenderConfig, "render", overrides, dict(
+        width=width, height=height, renders_per_sim=n, negative_share=negative_share, viewpoints=viewpoints,
+        frame_stride=frame_stride))
+    if seed < 0:
+        raise UserError(f"--seed {seed}: must be >= 0")
+    render_dataset = stage("pourgen.pipeline.generate", "render_dataset")
+    if executor != "ray":  # a Ray head node need not render
+        _check_render_stage()
+    _finish(render_dataset([_dir(d) for d in sim_dirs], _dir(out_dir), config, seed=seed, executor=executor,
+                           address=address, workers=workers, retries=retries))
+
+
+def _check_render_stage() -> None:
+    """Bad GL setups fail here, once, before anything is written."""
+    create_context = stage("pourgen.render.gl", "create_context")
+    create_context().release()
 
 
 @cli.command()
 @click.argument("config", metavar="CONFIG")
 @click.option("-o", "--out", "out_dir", required=True, help="Dataset folder.")
-@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
-@click.option("--address", default=None, help="Ray cluster address (with --executor ray).")
-@click.option("--workers", type=int, default=None, help="Worker processes (default: the CPU cores).")
-@click.option("--retries", type=int, default=2, show_default=True, help="Retries of a failing job.")
+@_executor_options
 @set_option
 def generate(config, out_dir, executor, address, workers, retries, overrides) -> None:
-    """Generate a whole dataset from a config under scenes/: plan, simulate, render, index."""
-    from pourgen.config import DatasetConfig, load_config
+    """Generate a whole dataset from a config under scenes/: plan, simulate, render, index.
+
+    With [sim] from = "OTHER_DATASET" the simulations are that dataset's (only read;
+    `variants` defaults to all of them) and only render jobs are planned.
+    """
+    from pourgen.config import load_config
 
     cfg = load_config(DatasetConfig, _dir(config), overrides)
     generate_dataset = stage("pourgen.pipeline.generate", "generate_dataset")
-    summary = generate_dataset(cfg, _dir(out_dir), executor=executor, address=address,
-                               workers=workers, retries=retries)
-    click.echo(summary.report())
-    full = [f for f in summary.failed if f.kind == "disk-full"]
-    if full:
-        raise UserError(f"disk full: {len(full)} job(s) could not write; complete records are kept, "
-                        "free space and rerun to finish")
-    refused = [f for f in summary.failed if f.kind == "bad-input"]
-    if refused:
-        first = refused[0].error.removeprefix("pourgen: error: ")
-        raise UserError(f"{len(refused)} job(s) refused their input, first {refused[0].key}: {first}")
-    if summary.failed:
-        sys.exit(1)
+    _finish(generate_dataset(cfg, _dir(out_dir), executor=executor, address=address, workers=workers,
+                             retries=retries))
 
 
 @cli.group()
@@ -291,16 +336,30 @@ def preview(record, out_file) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point: run the CLI, turning bad input into one line and exit code 2."""
+    """Entry point: run the CLI. Bad input, a full disk and a blow-up are one line
+    ``pourgen: error: ...`` with the exit code of their kind (:data:`pourgen.errors.CLI_EXIT`);
+    a defect of pourgen keeps its traceback, says it is a bug, and exits with 1."""
+    from pourgen.errors import CLI_EXIT, failure_kind
+
     try:
         cli.main(args=argv, prog_name="pourgen", standalone_mode=False)
     except (UserError, SimulationBlowUp) as exc:
-        click.echo(f"pourgen: error: {exc}", err=True)
-        sys.exit(exc.exit_code)
+        click.echo(f"pourgen: error: {' '.join(str(exc).split())}", err=True)
+        sys.exit(CLI_EXIT[failure_kind(exc)])
+    except InternalError as exc:
+        import traceback
+
+        traceback.print_exception(exc.__cause__ or exc)
+        click.echo(f"pourgen: internal error (a bug in pourgen {__version__}, please report it): {exc}", err=True)
+        sys.exit(CLI_EXIT["error"])
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
+    except click.UsageError as exc:  # a bad option or argument: one line, with where to look
+        where = f" (see pourgen {exc.ctx.command_path.removeprefix('pourgen').strip()} --help)" if exc.ctx else ""
+        click.echo(f"pourgen: error: {' '.join(exc.format_message().split())}{where}", err=True)
+        sys.exit(2)
     except click.ClickException as exc:
-        exc.show()  # usage errors (a bad option or argument) carry exit code 2
+        click.echo(f"pourgen: error: {' '.join(exc.format_message().split())}", err=True)
         sys.exit(exc.exit_code)
     except click.exceptions.Abort:
         click.echo("aborted", err=True)

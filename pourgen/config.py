@@ -12,6 +12,7 @@ allowed.
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import typing
 from dataclasses import dataclass, field
@@ -38,6 +39,13 @@ def setting(default: Any, *, doc: str, choices: tuple | None = None, lo: float |
     return field(default=default, metadata=meta)
 
 
+def variable(*, doc: str) -> Any:
+    """A render variable's field: unset (None) it is drawn from the paper's space (or keeps
+    its default); else a fixed value, a list, a range "lo..hi" or a folder/glob of files,
+    checked by :func:`pourgen.render.variables.parse_spec`."""
+    return field(default=None, metadata={"doc": doc, "variable": True})
+
+
 def _allowed(f: dataclasses.Field) -> str:
     m = f.metadata
     if m.get("choices"):
@@ -55,6 +63,8 @@ _TYPE_NAMES = {int: "an integer", float: "a number", bool: "true or false", str:
 
 def _coerce(value: Any, typ: Any, where: str) -> Any:
     """``value`` as type ``typ`` (int, float, bool, str, tuple[str, ...]), or a UserError."""
+    if typ is Any:  # a render variable: checked by its dataclass
+        return tuple(value) if isinstance(value, list) else value
     origin = typing.get_origin(typ)
     if origin is tuple:
         (item_type, _ellipsis) = typing.get_args(typ)
@@ -133,9 +143,38 @@ class RenderConfig:
     negative_share: float = setting(0.5, doc="share of sequences rendered without liquid", lo=0.0, hi=1.0)
     viewpoints: str = setting("all", doc="viewpoint subset", choices=("all", "paper"))
     frame_stride: int = setting(1, doc="render every n-th simulation frame", lo=1)
+    # render variables (pourgen.render.variables.VARIABLES): unset, drawn from the paper's space
+    viewpoint: Any = variable(doc="viewpoint index 0-47 (`pourgen variants --render-space`)")
+    background_video: Any = variable(doc="built-in video 0-7, or video files")
+    pourer_texture: Any = variable(doc="built-in pourer texture 0-5, or image files")
+    target_texture: Any = variable(doc="built-in target texture 0-5, or image files")
+    reflectivity: Any = variable(doc="liquid reflectivity: normal, none or a number in [0, 1]")
+    ior: Any = variable(doc="liquid index of refraction: air-like, low-water, water or a number in [1, 3]")
+    environment: Any = variable(doc="environment map: lab, or equirectangular image files")
+    highlights: Any = variable(doc="specular highlights on the liquid: true or false")
+    hfov_deg: Any = variable(doc="horizontal field of view, degrees in [10, 120]")
 
     def __post_init__(self) -> None:
         _check(self, "render")
+        from pourgen.render.variables import parse_spec
+
+        for name in self.variables():
+            raw = getattr(self, name)
+            if isinstance(raw, list):
+                object.__setattr__(self, name, tuple(raw))
+            parse_spec(name, raw)
+
+    @classmethod
+    def variables(cls) -> list[str]:
+        """The names of the render variables a config may set."""
+        return [f.name for f in dataclasses.fields(cls) if f.metadata.get("variable")]
+
+    def variable_specs(self) -> dict[str, dict[str, Any]]:
+        """name -> spec of each variable this config sets, folders and globs listed."""
+        from pourgen.render.variables import parse_spec, resolve_spec
+
+        specs = {name: resolve_spec(name, parse_spec(name, getattr(self, name))) for name in self.variables()}
+        return {k: v for k, v in specs.items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -252,9 +291,23 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]
     return out
 
 
+def _anchor_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """``data`` (a config file's mapping) with its relative paths (``sim.from``, render
+    variables' files) taken relative to ``base``, the file's folder."""
+    sim, render = data.get("sim"), data.get("render")
+    if isinstance(sim, dict) and isinstance(sim.get("from"), str) and sim["from"]:
+        sim = {**sim, "from": os.path.abspath(base / Path(sim["from"]).expanduser())}
+        data = {**data, "sim": sim}
+    if isinstance(render, dict):
+        from pourgen.render.variables import VARIABLES, anchor_paths
+
+        data = {**data, "render": {k: anchor_paths(k, v, base) if k in VARIABLES else v for k, v in render.items()}}
+    return data
+
+
 def load_config(cls: type, path: Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Any:
     """Load ``cls`` from an optional file plus ``--set`` overrides, fully validated."""
-    data = read_config_file(path) if path is not None else {}
+    data = _anchor_paths(read_config_file(path), Path(path).parent) if path is not None else {}
     data = apply_overrides(data, overrides)
     try:
         return from_mapping(cls, data)

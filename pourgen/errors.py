@@ -1,24 +1,68 @@
-"""Errors a user can act on.
+"""Failures by kind, and the one mapping from a kind to exit codes and retries.
 
-A :class:`UserError` is bad input: a wrong config key, a missing file, an impossible
-parameter, a corrupt record, a full disk. The CLI prints its message as one line and
-exits with code 2, without a traceback. A :class:`SimulationBlowUp` is a simulation that
-became unstable: one line too, exit code 3 (rerunning the same inputs repeats it).
-Everything else is a bug and keeps its traceback.
+- :class:`UserError` ("bad-input"): a wrong config key, a missing file, an impossible
+  parameter, a corrupt record. The CLI prints it as one line ``pourgen: error: ...``
+  and exits with code 2, without a traceback.
+- :class:`DiskFull` ("disk-full", a UserError): a write that found no space. One line,
+  exit code 2 at the CLI; complete records are kept, rerunning finishes the work.
+- :class:`SimulationBlowUp` ("blow-up"): a simulation that became unstable. One line,
+  exit code 3 (rerunning the same inputs repeats it).
+- Anything else ("error") is a bug, or a transient failure of a machine: its traceback
+  is kept (in the job's log under ``pourgen generate``), exit code 1.
+
+Every stage raises these types; a pipeline worker turns the exception into a
+structured result (:func:`failure_kind`, its message), and the executors, the CLI and
+the retry policy read the kind from it: nothing parses log text.
 """
+
+from __future__ import annotations
+
+import errno
 
 
 class UserError(Exception):
     """Bad input, reported to the user as one line (exit code 2)."""
 
     exit_code = 2
+    kind = "bad-input"
 
 
 class StageUnavailable(UserError):
     """A stage whose optional dependencies are not installed."""
 
 
+class DiskFull(UserError):
+    """No space left to write a record (exit code 2; a worker exits with 4)."""
+
+    kind = "disk-full"
+
+
 class SimulationBlowUp(RuntimeError):
     """The simulation produced NaN, an impossible density, or runaway mass (exit code 3)."""
 
     exit_code = 3
+    kind = "blow-up"
+
+
+#: exit code of a pipeline worker per failure kind (0: the job's record is complete)
+WORKER_EXIT = {"error": 1, "bad-input": 2, "blow-up": 3, "disk-full": 4}
+KIND_BY_WORKER_EXIT = {code: kind for kind, code in WORKER_EXIT.items()}
+#: exit code of the CLI per failure kind
+CLI_EXIT = {"error": 1, "bad-input": 2, "disk-full": 2, "blow-up": 3}
+#: failures that the same job would repeat: never retried
+NO_RETRY_KINDS = ("bad-input", "blow-up", "disk-full")
+
+
+def failure_kind(exc: BaseException) -> str:
+    """"bad-input", "disk-full", "blow-up" or "error" (anything else) for ``exc``."""
+    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "disk-full"
+    return getattr(exc, "kind", "error") if isinstance(exc, (UserError, SimulationBlowUp)) else "error"
+
+
+def disk_error(path: object, exc: OSError) -> UserError:
+    """The UserError for an OSError while writing ``path``: :class:`DiskFull` when the disk
+    (or the quota) is full, else one naming the path and the reason."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return DiskFull(f"disk full while writing {path}: free space and rerun (complete records are kept)")
+    return UserError(f"cannot write {path}: {exc.strerror or exc}")

@@ -9,7 +9,6 @@ problem. Layouts are documented in ``docs/dev/CONTRACTS.md``.
 from __future__ import annotations
 
 import csv
-import errno
 import json
 import os
 import shutil
@@ -19,7 +18,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from pourgen import __version__
-from pourgen.errors import UserError
+from pourgen.errors import UserError, disk_error
 
 META_NAME = "meta.json"
 INDEX_NAME = "index.jsonl"
@@ -53,12 +52,6 @@ class RecordError(UserError):
     """A record that is missing, incomplete or corrupt."""
 
 
-def _disk_error(path: Path, exc: OSError) -> UserError:
-    if exc.errno == errno.ENOSPC:
-        return UserError(f"disk full while writing {path}: free space and rerun (complete records are kept)")
-    return UserError(f"cannot write {path}: {exc.strerror or exc}")
-
-
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically: temp file in the same folder, fsync, rename."""
     path = Path(path)
@@ -72,7 +65,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        raise _disk_error(path, exc) from exc
+        raise disk_error(path, exc) from exc
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -154,7 +147,7 @@ def prepare_record_dir(record_dir: Path) -> Path:
     try:
         record_dir.mkdir(parents=True)
     except OSError as exc:
-        raise _disk_error(record_dir, exc) from exc
+        raise disk_error(record_dir, exc) from exc
     return record_dir
 
 
@@ -271,9 +264,13 @@ class RenderRecord:
 class DatasetIndex:
     """``index.jsonl``: one JSON object per complete sequence.
 
-    :meth:`append` adds one whole line with a single ``O_APPEND`` write and an fsync, so
-    appends stay cheap at 10,000 sequences. A crash mid-write can leave at most a final
-    line without its newline: readers ignore it and the next append cuts it off.
+    :meth:`append` adds one whole line with a single ``O_APPEND`` write and an fsync,
+    after reading one byte to see that the last line is whole; its cost does not grow with
+    the index (measured at 10,000 entries, 1.5 MB: 5-13 ms an append, mostly the fsync, on
+    a loaded 2-core machine, against 18-35 ms when each append re-read the file). Reading
+    the whole index (:meth:`entries`, once per run) took 0.1-0.7 s there, :meth:`finalize`
+    0.5-1.2 s. A crash mid-write can leave at most a final line without its newline:
+    readers ignore it and the next append cuts it off.
     :meth:`finalize` rewrites the file atomically sorted by ``render_id`` so the same set
     of sequences gives the same bytes, whatever order jobs finished in.
     """
@@ -323,10 +320,7 @@ class DatasetIndex:
         line = (json.dumps(entry, sort_keys=True) + "\n").encode("utf-8")
         self.dataset_dir.mkdir(parents=True, exist_ok=True)
         try:
-            if self.path.is_file():
-                keep = len(self._complete_text().encode("utf-8"))
-                if keep != self.path.stat().st_size:
-                    os.truncate(self.path, keep)  # drop a line torn by a crash
+            self._cut_torn_line()
             fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
             try:
                 os.write(fd, line)
@@ -334,13 +328,24 @@ class DatasetIndex:
             finally:
                 os.close(fd)
         except OSError as exc:
-            raise _disk_error(self.path, exc) from exc
+            raise disk_error(self.path, exc) from exc
+
+    def _cut_torn_line(self) -> None:
+        """Truncate a final line left without its newline by a crash (reads the file only
+        then: a sound index costs one byte read per append)."""
+        if not self.path.is_file():
+            return
+        with open(self.path, "rb") as f:
+            size = f.seek(0, os.SEEK_END)
+            if size == 0:
+                return
+            f.seek(size - 1)
+            if f.read(1) == b"\n":
+                return
+        keep = len(self._complete_text().encode("utf-8"))
+        os.truncate(self.path, keep)
 
     def finalize(self) -> None:
         """Rewrite the index sorted by ``render_id``, one line per sequence (atomic)."""
         entries = sorted(self.entries(), key=lambda e: e["render_id"])
         atomic_write_text(self.path, "".join(json.dumps(e, sort_keys=True) + "\n" for e in entries))
-
-    def sequences(self) -> Iterator[RenderRecord]:
-        for entry in self.entries():
-            yield RenderRecord.open(self.dataset_dir / entry["path"])

@@ -4,8 +4,11 @@
 long run), at most ``workers`` at once, each with its own log file; a worker dies with
 its parent (``PR_SET_PDEATHSIG``) so a killed run leaves nothing writing behind it.
 :class:`RayExecutor` runs the same jobs as Ray tasks (``max_calls=1``: a fresh process
-per task) with their CPU/GPU needs declared. Both report each finished job to the same
-callbacks, so the dataset index and the progress are the same whichever runs them.
+per task) with their CPU/GPU needs declared, each task's output in its own log file too.
+:class:`InlineExecutor` runs them one after another in this process (one GL context for
+all renders: for small runs and tests). All report each finished job to the same
+callbacks, and each failure as the worker's structured result (its kind and message), so
+the dataset index, the progress and the exit code are the same whichever runs them.
 """
 
 from __future__ import annotations
@@ -22,15 +25,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from pourgen.errors import KIND_BY_WORKER_EXIT, NO_RETRY_KINDS
 from pourgen.pipeline.plan import Job, is_done
-from pourgen.pipeline.worker import KIND_BY_EXIT, NO_RETRY_KINDS
 
 
 @dataclass
 class Failure:
-    """A job that did not complete: its last error line, log, attempts, and the kind of
-    failure (:data:`pourgen.pipeline.worker.EXIT_CODES`, or "not-run" when a job it
-    depends on failed)."""
+    """A job that did not complete: its error message, log, attempts, and the kind of
+    failure (:func:`pourgen.errors.failure_kind`, or "not-run" when a job it depends on
+    failed)."""
 
     key: str
     error: str
@@ -48,8 +51,17 @@ class Outcome:
 OnDone = Callable[[Job, float], None]
 
 
-def _log_name(key: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key) + ".log"
+def log_name(key: str, suffix: str = ".log") -> str:
+    """The file name of job ``key``'s log (or its result, suffix ".result.json")."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key) + suffix
+
+
+def _read_result(path: Path) -> dict | None:
+    try:
+        result = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return result if isinstance(result, dict) else None
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child
@@ -129,23 +141,28 @@ class LocalExecutor:
         logs = Path(dataset_dir) / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         sched = _Scheduler(Path(dataset_dir), jobs, retries)
-        running: dict[str, tuple[subprocess.Popen, Job, Path, int, float]] = {}
+        running: dict[str, tuple[subprocess.Popen, Job, Path, Path, int, float]] = {}
         try:
             while sched.busy or running:
                 for job in sched.ready(self.workers - len(running)):
                     running[job.key] = self._start(dataset_dir, job, logs)
-                for key, (proc, job, log, offset, started) in list(running.items()):
+                for key, (proc, job, log, result_path, offset, started) in list(running.items()):
                     if proc.poll() is None:
                         continue
                     del running[key]
-                    if proc.returncode == 0 and is_done(dataset_dir, job):
+                    result = _read_result(result_path)
+                    result_path.unlink(missing_ok=True)
+                    if proc.returncode == 0 and result and result["ok"] and is_done(dataset_dir, job):
                         sched.succeeded(job)
                         on_done(job, time.perf_counter() - started)
-                    else:
-                        why = _tail(log, offset) or f"worker exited with code {proc.returncode}"
-                        if proc.returncode < 0:
-                            why = f"worker killed by signal {-proc.returncode}; {why}"
-                        sched.errored(job, why, str(log), KIND_BY_EXIT.get(proc.returncode, "error"))
+                    elif result and not result["ok"]:
+                        sched.errored(job, result["message"], str(log), result["kind"])
+                    else:  # no result: the worker crashed, was killed, or could not write it
+                        kind = KIND_BY_WORKER_EXIT.get(proc.returncode, "error")
+                        why = (f"worker killed by signal {-proc.returncode}" if proc.returncode < 0
+                               else f"worker exited with code {proc.returncode}")
+                        tail = _tail(log, offset)
+                        sched.errored(job, f"{why}; {tail}" if tail else why, str(log), kind)
                 time.sleep(0.02)
         finally:
             for proc, *_ in running.values():
@@ -153,17 +170,19 @@ class LocalExecutor:
         return sched.outcome
 
     def _start(self, dataset_dir: Path, job: Job, logs: Path):
-        log = logs / _log_name(job.key)
+        log = logs / log_name(job.key)
+        result = logs / log_name(job.key, ".result.json")
+        result.unlink(missing_ok=True)
         with open(log, "ab") as out:
             offset = out.tell()
             proc = subprocess.Popen(
-                [sys.executable, "-m", "pourgen.pipeline.worker", str(dataset_dir)],
+                [sys.executable, "-m", "pourgen.pipeline.worker", str(dataset_dir), str(result)],
                 stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT,
                 preexec_fn=_die_with_parent, env={**os.environ, "OMP_NUM_THREADS": "1"},
             )
         proc.stdin.write(json.dumps(job.as_dict()).encode())
         proc.stdin.close()
-        return proc, job, log, offset, time.perf_counter()
+        return proc, job, log, result, offset, time.perf_counter()
 
 
 class RayExecutor:
@@ -177,21 +196,56 @@ class RayExecutor:
         from pourgen.pipeline.ray_tasks import connect, submit, wait_one
 
         connect(self.address, self.workers)
+        logs = Path(dataset_dir) / "logs"
+        logs.mkdir(parents=True, exist_ok=True)
         sched = _Scheduler(Path(dataset_dir), jobs, retries)
         running: dict[object, tuple[Job, float]] = {}
         while sched.busy or running:
             for job in sched.ready():
-                running[submit(dataset_dir, job)] = (job, time.perf_counter())
+                running[submit(dataset_dir, job, logs / log_name(job.key))] = (job, time.perf_counter())
             if not running:
                 continue
-            ref, error, kind = wait_one(list(running))
+            ref, result = wait_one(list(running))
             job, started = running.pop(ref)
-            if error is None and is_done(dataset_dir, job):
+            log = str(logs / log_name(job.key))
+            if result["ok"] and is_done(dataset_dir, job):
                 sched.succeeded(job)
                 on_done(job, time.perf_counter() - started)
+            elif result["ok"]:
+                sched.errored(job, "task returned without a complete record", log, "error")
             else:
-                sched.errored(job, error or "task returned without a complete record", None, kind)
+                sched.errored(job, result["message"], log, result["kind"])
         return sched.outcome
+
+
+class InlineExecutor:
+    """The jobs one after another in this process, sharing one GL context per image size
+    (no isolation: for small runs and tests). Failures are caught and classified as a
+    worker classifies them; their output goes to stderr."""
+
+    def run(self, dataset_dir: Path, jobs: list[Job], retries: int, on_done: OnDone) -> Outcome:
+        from pourgen.pipeline.worker import run
+
+        sched = _Scheduler(Path(dataset_dir), jobs, retries)
+        renderers: dict = {}
+        try:
+            while sched.busy:
+                for job in sched.ready(1):
+                    started = time.perf_counter()
+                    result = run(dataset_dir, job.as_dict(), renderers)
+                    if result["ok"] and is_done(dataset_dir, job):
+                        sched.succeeded(job)
+                        on_done(job, time.perf_counter() - started)
+                    else:
+                        sched.errored(job, result["message"] or "no complete record", None,
+                                      result["kind"] or "error")
+        finally:
+            for renderer in renderers.values():
+                renderer.release()
+        return sched.outcome
+
+
+EXECUTORS = ("local", "ray", "inline")
 
 
 def make_executor(name: str, workers: int | None, address: str | None):
@@ -199,4 +253,6 @@ def make_executor(name: str, workers: int | None, address: str | None):
         return LocalExecutor(workers)
     if name == "ray":
         return RayExecutor(address, workers)
+    if name == "inline":
+        return InlineExecutor()
     raise ValueError(name)

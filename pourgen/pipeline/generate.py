@@ -1,9 +1,12 @@
-"""`pourgen generate`: plan a dataset, simulate what is missing, render what is missing,
-index every complete sequence.
+"""`pourgen generate` and `pourgen render`: plan, simulate what is missing, render what is
+missing, index every complete sequence.
 
-Rerunning the same command after a crash (even kill -9) finishes the same dataset:
-complete records are skipped, incomplete ones are replaced, interrupted simulations
-resume from their checkpoints, and the index is reconciled with the records on disk.
+Both run their plan (:mod:`pourgen.pipeline.plan`) through the same executors, index and
+``dataset.json``. Rerunning the same command after a crash (even kill -9) finishes the
+same dataset: complete records are skipped, incomplete ones are replaced, interrupted
+simulations resume from their checkpoints, and the index is reconciled with the records
+on disk. ``pourgen render`` into a folder it made before extends its index with the new
+simulations' sequences (the same seed and render config, or it refuses).
 """
 
 from __future__ import annotations
@@ -13,10 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pourgen import __version__
-from pourgen.config import DatasetConfig, to_dict
+from pourgen.config import DatasetConfig, RenderConfig, to_dict
 from pourgen.errors import UserError
 from pourgen.pipeline.executors import Failure, make_executor
-from pourgen.pipeline.plan import Job, is_done, plan_jobs
+from pourgen.pipeline.plan import Job, is_done, plan_jobs, plan_renders, sims_from_records
 from pourgen.records import DATASET_NAME, DatasetIndex, read_json, read_meta, write_json
 
 
@@ -52,20 +55,15 @@ def _index_entry(dataset_dir: Path, job: Job) -> dict:
             "frames": int(meta["frames"]), "path": job.record, "negative": bool(job.params["negative"])}
 
 
-def _check_same_config(dataset_dir: Path, config: DatasetConfig) -> None:
+def _earlier(dataset_dir: Path) -> dict | None:
     path = dataset_dir / DATASET_NAME
-    if path.is_file():
-        earlier = read_json(path).get("config")
-        if earlier != to_dict(config):
-            raise UserError(f"{dataset_dir} holds a dataset made with another config: "
-                            "use a new folder, or the same config to resume it")
+    return read_json(path) if path.is_file() else None
 
 
-def _dataset_json(config: DatasetConfig, jobs: list[Job], complete: bool, counts: dict) -> dict:
-    return {"config": to_dict(config), "complete": complete, "counts": counts,
-            "planned": {"simulations": sum(j.kind == "simulate" for j in jobs),
-                        "sequences": sum(j.kind == "render" for j in jobs)},
-            "versions": {"pourgen": __version__}}
+def _check_same(dataset_dir: Path, earlier: dict | None, config: dict) -> None:
+    if earlier is not None and earlier.get("config") != config:
+        raise UserError(f"{dataset_dir} holds a dataset made with another config: "
+                        "use a new folder, or the same config to resume it")
 
 
 def _disk_bytes(folder: Path) -> int:
@@ -76,14 +74,42 @@ def generate_dataset(config: DatasetConfig, dataset_dir: Path, executor: str = "
                      address: str | None = None, workers: int | None = None, retries: int = 2,
                      progress: bool = True) -> Summary:
     """Generate (or finish) the dataset of ``config`` in ``dataset_dir``."""
+    dataset_dir = Path(dataset_dir)
+    jobs = plan_jobs(config)
+    if config.sim.from_dataset and Path(config.sim.from_dataset).resolve() == dataset_dir.resolve():
+        raise UserError(f"sim.from is the output folder {dataset_dir}: write the new dataset elsewhere")
+    _check_same(dataset_dir, _earlier(dataset_dir), to_dict(config))
+    info = {"config": to_dict(config)}
+    if config.sim.from_dataset:
+        info["sims_from"] = config.sim.from_dataset
+    return _run_plan(dataset_dir, jobs, info, executor, address, workers, retries, progress)
+
+
+def render_dataset(sim_dirs: list[Path], dataset_dir: Path, render: RenderConfig, seed: int = 0,
+                   executor: str = "local", address: str | None = None, workers: int | None = None,
+                   retries: int = 2, progress: bool = True) -> Summary:
+    """Render the SimulationRecords ``sim_dirs`` (only read) into the dataset folder
+    ``dataset_dir``: the render jobs ``pourgen generate`` would plan for them under this
+    ``render`` config and ``seed``, indexed. A folder it rendered before with the same
+    config and seed is extended (its earlier simulations stay listed)."""
+    dataset_dir = Path(dataset_dir)
+    sources = sims_from_records(sim_dirs)
+    jobs = plan_renders(seed, render, sources)
+    config = {"name": "render", "seed": seed, "render": to_dict(render)}
+    earlier = _earlier(dataset_dir)
+    _check_same(dataset_dir, earlier, config)
+    sims = sorted({*(earlier or {}).get("sims", []), *(s.sim_dir for s in sources)})
+    return _run_plan(dataset_dir, jobs, {"config": config, "sims": sims}, executor, address, workers, retries,
+                     progress)
+
+
+def _run_plan(dataset_dir: Path, jobs: list[Job], info: dict, executor: str, address: str | None,
+              workers: int | None, retries: int, progress: bool) -> Summary:
     from tqdm import tqdm
 
     start = time.perf_counter()
-    dataset_dir = Path(dataset_dir)
-    jobs = plan_jobs(config)
-    _check_same_config(dataset_dir, config)
     dataset_dir.mkdir(parents=True, exist_ok=True)
-    write_json(dataset_dir / DATASET_NAME, _dataset_json(config, jobs, False, {}))
+    write_json(dataset_dir / DATASET_NAME, _dataset_json(info, jobs, False, {}))
     index = DatasetIndex(dataset_dir)
     indexed = index.render_ids()
     todo = []
@@ -119,7 +145,14 @@ def generate_dataset(config: DatasetConfig, dataset_dir: Path, executor: str = "
     final_counts = {"simulations": summary.simulations, "sequences": summary.sequences,
                     "frames": summary.frames,
                     "negatives": sum(1 for e in entries if e.get("negative"))}
-    write_json(dataset_dir / DATASET_NAME, _dataset_json(config, jobs, not summary.failed, final_counts))
+    write_json(dataset_dir / DATASET_NAME, _dataset_json(info, jobs, not summary.failed, final_counts))
     summary.disk_bytes = _disk_bytes(dataset_dir)
     summary.wall_s = time.perf_counter() - start
     return summary
+
+
+def _dataset_json(info: dict, jobs: list[Job], complete: bool, counts: dict) -> dict:
+    return {**info, "complete": complete, "counts": counts,
+            "planned": {"simulations": sum(j.kind == "simulate" for j in jobs),
+                        "sequences": sum(j.kind == "render" for j in jobs)},
+            "versions": {"pourgen": __version__}}

@@ -1,18 +1,23 @@
-"""The plan: every job a dataset config implies, derived deterministically from it.
+"""The plan: every job a dataset implies, derived deterministically from its config.
 
-A simulation job per variant; a render job per sequence, depending on its simulation.
-Each job carries everything it needs (its parameters and its own seed, derived from
-the dataset seed and the job's key), so any job can be run alone, anywhere, and gives
-the same record.
+A simulation job per variant, or none when ``[sim] from`` takes the simulations of an
+existing dataset; a render job per sequence, depending on its simulation's job (if any).
+``pourgen render SIM...`` plans its render jobs with the same :func:`plan_renders`, so a
+sequence has the same id, negative flag, seed and files whichever command made it.
+Each job carries everything it needs (its parameters and its own seed, derived from the
+dataset seed and the job's key), so any job can be run alone, anywhere, and gives the
+same record.
 """
 
 from __future__ import annotations
 
+import fnmatch
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pourgen.config import DatasetConfig, to_dict
+from pourgen.config import DatasetConfig, RenderConfig, to_dict
+from pourgen.errors import UserError
 from pourgen.rng import derive_seed, generator
 from pourgen.variants import select_variants
 
@@ -35,42 +40,106 @@ class Job:
                 "deps": list(self.deps)}
 
 
+@dataclass(frozen=True)
+class SimSource:
+    """A simulation to render: its id, its folder (relative to the dataset when the dataset
+    simulates it, absolute when it is another's, only read) and the job that makes it."""
+
+    sim_id: str
+    sim_dir: str
+    job: str | None = None
+
+
 def render_id(sim_id: str, index: int, negative: bool) -> str:
     return f"{sim_id}-r{index:04d}{'-neg' if negative else ''}"
 
 
 def plan_jobs(config: DatasetConfig) -> list[Job]:
     """All jobs of ``config``, simulations first, in a fixed order."""
-    sim, render = config.sim, config.render
+    sim = config.sim
+    if sim.from_dataset:
+        return plan_renders(config.seed, config.render, sims_from_dataset(Path(sim.from_dataset), config.variants))
     gpu = 1.0 if sim.arch in ("cuda", "vulkan") else 0.0
     jobs: list[Job] = []
-    render_jobs: list[Job] = []
-    variants = select_variants(config.variants)
-    for number, variant in enumerate(variants):
+    sources: list[SimSource] = []
+    for variant in select_variants(config.variants):
         sim_key = f"simulate:{variant.id}"
         jobs.append(Job(
             key=sim_key, kind="simulate", record=f"sims/{variant.id}",
             params={"variant_id": variant.id, "config": to_dict(sim), "seed": config.seed},
             num_gpus=gpu,
         ))
+        sources.append(SimSource(variant.id, f"sims/{variant.id}", sim_key))
+    return jobs + plan_renders(config.seed, config.render, sources)
+
+
+def plan_renders(seed: int, render: RenderConfig, sims: list[SimSource]) -> list[Job]:
+    """The render jobs of ``sims`` under ``render`` and the dataset ``seed``: per
+    simulation ``renders_per_sim`` sequences (or ``total_sequences`` spread evenly), a
+    ``negative_share`` of them, drawn per simulation, without liquid."""
+    ids = [s.sim_id for s in sims]
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:
+        raise UserError(f"two simulations named {twice[0]!r}: render ids would collide (render them apart)")
+    config = to_dict(render)
+    specs = render.variable_specs()
+    jobs: list[Job] = []
+    for number, source in enumerate(sims):
         n = render.renders_per_sim
         if render.total_sequences:
-            share, extra = divmod(render.total_sequences, len(variants))
+            share, extra = divmod(render.total_sequences, len(sims))
             n = share + (1 if number < extra else 0)
-        negatives = set(generator(config.seed, "negatives", variant.id).permutation(n)[
+        negatives = set(generator(seed, "negatives", source.sim_id).permutation(n)[
             : round(n * render.negative_share)].tolist())
         for k in range(n):
             negative = k in negatives
-            rid = render_id(variant.id, k, negative)
-            render_jobs.append(Job(
+            rid = render_id(source.sim_id, k, negative)
+            jobs.append(Job(
                 key=f"render:{rid}", kind="render", record=f"renders/{rid}",
-                params={"render_id": rid, "sim_id": variant.id, "index": k, "negative": negative,
-                        "seed": derive_seed(config.seed, "render", variant.id, k),
-                        "width": render.width, "height": render.height,
-                        "viewpoints": render.viewpoints, "frame_stride": render.frame_stride},
-                deps=(sim_key,),
+                params={"render_id": rid, "sim_id": source.sim_id, "sim_dir": source.sim_dir, "index": k,
+                        "negative": negative, "seed": derive_seed(seed, "render", source.sim_id, k),
+                        "render": config, "variables": specs},
+                deps=(source.job,) if source.job else (),
             ))
-    return jobs + render_jobs
+    return jobs
+
+
+def sims_from_dataset(dataset: Path, variants: tuple[str, ...] = ("all",)) -> list[SimSource]:
+    """The complete simulations of the dataset folder ``dataset`` (only read) whose ids
+    match ``variants`` (patterns; "all": every one), sorted by id."""
+    from pourgen.records import DATASET_NAME, SimulationRecord, is_complete
+
+    dataset = Path(dataset).expanduser().resolve()
+    if not (dataset / DATASET_NAME).is_file() or not (dataset / "sims").is_dir():
+        raise UserError(f"sim.from = {str(dataset)!r}: not a dataset folder (no {DATASET_NAME} and sims/)")
+    found = {}
+    for folder in sorted((dataset / "sims").iterdir()):
+        if is_complete(folder):
+            found[SimulationRecord.open(folder).sim_id] = str(folder)
+    if "all" in variants:
+        chosen = sorted(found)
+    else:
+        chosen = []
+        for pattern in variants:
+            hits = fnmatch.filter(sorted(found), pattern)
+            if not hits:
+                raise UserError(f"variants: {pattern!r} matches no complete simulation in {dataset}/sims")
+            chosen += [h for h in hits if h not in chosen]
+        chosen.sort()
+    if not chosen:
+        raise UserError(f"sim.from = {str(dataset)!r}: it holds no complete simulation")
+    return [SimSource(sim_id, found[sim_id]) for sim_id in chosen]
+
+
+def sims_from_records(sim_dirs: list[Path]) -> list[SimSource]:
+    """SimSources of SimulationRecord folders named on the command line (only read)."""
+    from pourgen.records import SimulationRecord
+
+    out = []
+    for sim_dir in sim_dirs:
+        record = SimulationRecord.open(Path(sim_dir).expanduser())
+        out.append(SimSource(record.sim_id, str(record.path.resolve())))
+    return out
 
 
 def is_done(dataset_dir: Path, job: Job) -> bool:

@@ -1,11 +1,18 @@
-"""Ray tasks for the executor (imported only with ``--executor ray``)."""
+"""Ray tasks for the executor (imported only with ``--executor ray``).
+
+Each task runs its job through :func:`pourgen.pipeline.worker.run` with its output
+(stdout, stderr, tracebacks) appended to the job's own log file under the dataset's
+``logs/``, as a local worker's, and returns the worker's structured result.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from pathlib import Path
 
 from pourgen.errors import StageUnavailable
-from pourgen.pipeline.jobs import run_job
 from pourgen.pipeline.plan import Job
 
 try:
@@ -15,9 +22,28 @@ except ImportError:  # pragma: no cover
 
 
 @ray.remote(max_calls=1, max_retries=0)
-def _run(dataset_dir: str, job: dict) -> str:
-    run_job(dataset_dir, job)
-    return job["key"]
+def _run(dataset_dir: str, job: dict, log: str) -> dict:
+    from pourgen.pipeline.worker import run
+
+    with _output_to(Path(log)):
+        return run(dataset_dir, job)
+
+
+@contextlib.contextmanager
+def _output_to(log: Path):
+    """File descriptors 1 and 2 (Python's output and the C libraries') appended to ``log``."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    sys.stdout.flush(), sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    fd = os.open(log, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.dup2(fd, 1), os.dup2(fd, 2)
+        yield
+    finally:
+        sys.stdout.flush(), sys.stderr.flush()
+        os.dup2(saved[0], 1), os.dup2(saved[1], 2)
+        for f in (fd, *saved):
+            os.close(f)
 
 
 def connect(address: str | None, workers: int | None) -> None:
@@ -30,23 +56,16 @@ def connect(address: str | None, workers: int | None) -> None:
         ray.init(num_cpus=workers, log_to_driver=False, include_dashboard=False)
 
 
-def submit(dataset_dir: Path, job: Job):
-    return _run.options(num_cpus=job.num_cpus, num_gpus=job.num_gpus).remote(str(dataset_dir), job.as_dict())
+def submit(dataset_dir: Path, job: Job, log: Path):
+    return _run.options(num_cpus=job.num_cpus, num_gpus=job.num_gpus).remote(str(dataset_dir), job.as_dict(),
+                                                                             str(log))
 
 
-def wait_one(refs: list) -> tuple[object, str | None, str]:
-    """The first finished task, its error message (None on success) and the failure's kind
-    (:func:`pourgen.pipeline.worker.failure_kind`; "error" when the worker was lost)."""
-    from pourgen.pipeline.worker import failure_kind
-
+def wait_one(refs: list) -> tuple[object, dict]:
+    """The first finished task and its structured result; a task whose worker process was
+    lost (killed, out of memory) is a failure of kind "error" (retried)."""
     (ref,), _ = ray.wait(refs, num_returns=1)
     try:
-        ray.get(ref)
-    except ray.exceptions.RayTaskError as exc:
-        cause = exc.cause if getattr(exc, "cause", None) else exc
-        text = str(cause).strip()
-        return ref, f"{type(cause).__name__}: {text.splitlines()[-1] if text else ''}", \
-            failure_kind(cause)
+        return ref, ray.get(ref)
     except ray.exceptions.RayError as exc:
-        return ref, f"{type(exc).__name__}: worker lost", "error"
-    return ref, None, "error"
+        return ref, {"ok": False, "kind": "error", "message": f"{type(exc).__name__}: worker lost"}

@@ -30,6 +30,7 @@ def dataset_stats(dataset_dir: Path, thumbnails: Path | None = None, sample_fram
     dataset_dir = Path(dataset_dir)
     if not (dataset_dir / DATASET_NAME).is_file():
         raise UserError(f"no dataset at {dataset_dir}: {DATASET_NAME} is missing")
+    info = read_json(dataset_dir / DATASET_NAME)
     entries = DatasetIndex(dataset_dir).entries()
     sims = sorted({e["sim_id"] for e in entries})
     amodal, visible, thumbs = [], [], []
@@ -48,7 +49,7 @@ def dataset_stats(dataset_dir: Path, thumbnails: Path | None = None, sample_fram
     positives = [i for i, e in enumerate(entries) if not e.get("negative")]
     result = {
         "dataset": str(dataset_dir),
-        "config_name": read_json(dataset_dir / DATASET_NAME)["config"].get("name"),
+        "config_name": info.get("config", {}).get("name", info.get("name")),
         "simulations": len(sims),
         "sequences": len(entries),
         "negatives": len(entries) - len(positives),

@@ -1,56 +1,58 @@
-"""A worker process for one job: ``python -m pourgen.pipeline.worker DATASET`` with the
-job's JSON on stdin. Exit 0 when the job's record is complete; its log is the output.
+"""A worker process for one job: ``python -m pourgen.pipeline.worker DATASET RESULT`` with
+the job's JSON on stdin. Its output is the job's log; its result, a JSON object, goes to
+the file RESULT (atomically) and says whether the record is complete and, if not, the kind
+of failure (:func:`pourgen.errors.failure_kind`) and its one-line message.
 
-The exit code names the kind of failure (:data:`EXIT_CODES`), which tells the executor
-whether a retry can help: an unexpected error (1) or a crash may be transient and is
-retried; bad input (2), a simulation that blew up (3, it does so again with the same
-inputs) and a full disk (4) are not. ``pourgen generate`` reports bad input and a full
-disk, the user's to fix, as a one-line error with exit code 2.
+The exit code says the same (:data:`pourgen.errors.WORKER_EXIT`) for a person reading a
+log; the executor reads the result file. A worker that leaves no result crashed or was
+killed: a failure of kind "error" (retried: it may be transient).
 """
 
 from __future__ import annotations
 
-import errno
 import json
 import sys
 import traceback
+from pathlib import Path
+from typing import Any
 
-from pourgen.errors import SimulationBlowUp, UserError
-from pourgen.pipeline.jobs import run_job
+from pourgen.errors import WORKER_EXIT, disk_error, failure_kind
 
-#: worker exit code per failure kind
-EXIT_CODES = {"error": 1, "bad-input": 2, "blow-up": 3, "disk-full": 4}
-KIND_BY_EXIT = {code: kind for kind, code in EXIT_CODES.items()}
-#: failures that the same job would repeat
-NO_RETRY_KINDS = ("bad-input", "blow-up", "disk-full")
+
+def run(dataset_dir: str | Path, job: dict[str, Any], renderers: dict | None = None) -> dict[str, Any]:
+    """Run ``job``; its structured result: ``{"key", "ok", "kind", "message"}`` (kind and
+    message None when ok). Bad input, a blow-up and a full disk print one line to stderr;
+    any other failure its traceback."""
+    from pourgen.pipeline.jobs import run_job
+
+    try:
+        run_job(dataset_dir, job, renderers)
+    except Exception as exc:
+        kind = failure_kind(exc)
+        if kind == "error":
+            traceback.print_exc()
+            lines = str(exc).strip().splitlines()
+            message = f"{type(exc).__name__}: {lines[-1] if lines else ''}".rstrip(": ")
+        else:
+            if isinstance(exc, OSError):  # a full disk below our writers (a mesh, a video)
+                exc = disk_error(exc.filename or dataset_dir, exc)
+            message = " ".join(str(exc).split())
+            print(f"pourgen: error: {message}", file=sys.stderr, flush=True)
+        return {"key": job["key"], "ok": False, "kind": kind, "message": message}
+    return {"key": job["key"], "ok": True, "kind": None, "message": None}
 
 
 def main() -> int:
-    dataset_dir = sys.argv[1]
+    dataset_dir, result_path = sys.argv[1], Path(sys.argv[2])
     job = json.loads(sys.stdin.read())
+    result = run(dataset_dir, job)
     try:
-        run_job(dataset_dir, job)
-    except Exception as exc:
-        kind = failure_kind(exc)
-        if kind == "bad-input":
-            print(f"pourgen: error: {exc}", file=sys.stderr)
-        elif kind == "disk-full":
-            print(f"pourgen: error: disk full while writing {exc.filename or dataset_dir}", file=sys.stderr)
-        else:
-            traceback.print_exc()
-        return EXIT_CODES[kind]
-    return 0
+        from pourgen.records import write_json
 
-
-def failure_kind(exc: BaseException) -> str:
-    """"bad-input", "disk-full", "blow-up" (a solver blow-up) or "error" (anything else)."""
-    if isinstance(exc, UserError):
-        return "bad-input"
-    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
-        return "disk-full"
-    if isinstance(exc, SimulationBlowUp):
-        return "blow-up"
-    return "error"
+        write_json(result_path, result)
+    except Exception:  # the disk is full even for the result: the exit code still says why
+        traceback.print_exc()
+    return 0 if result["ok"] else WORKER_EXIT[result["kind"]]
 
 
 if __name__ == "__main__":

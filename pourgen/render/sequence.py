@@ -1,17 +1,13 @@
-"""Render a SimulationRecord into RenderRecords: rgb, labels, depth, preview, meta.
+"""Render one sequence of a SimulationRecord into a RenderRecord: rgb, labels, depth,
+preview, meta.
 
-    paths = render_simulation(sim_dir, out_dir, n=4, seed=0)
-
-Each sequence draws its render variables from ``pourgen.rng.generator(seed, "render",
-sim_id, index)``, so any one can be redone alone and comes out byte-identical. The
-simulation folder is only read. A complete RenderRecord (its meta.json present) is
-skipped; an incomplete one is replaced.
+The render jobs of ``pourgen generate`` and ``pourgen render`` (:mod:`pourgen.pipeline`)
+call :func:`render_record` with the variables their job's seed draws, so any sequence
+can be redone alone and comes out byte-identical. The simulation folder is only read.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -19,25 +15,18 @@ from typing import Any
 
 import numpy as np
 
-from pourgen.errors import UserError
-from pourgen.records import LABEL_VALUES, is_complete, prepare_record_dir, write_meta
+from pourgen.errors import disk_error
+from pourgen.records import LABEL_VALUES, prepare_record_dir, write_meta
 from pourgen.render import assets
 from pourgen.render.camera import Camera, orbit_pose
 from pourgen.render.renderer import FrameImages, LiquidShading, Renderer
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene
-from pourgen.render.variables import RenderVariables, apply_overrides, sample_render_variables
-from pourgen.rng import generator
+from pourgen.render.variables import RenderVariables
 
 DEPTH_DOC = "uint16 millimetres along the camera axis; 0 = no surface (the backdrop is a picture, not a surface)"
 # Container textures wrap twice around the axis and repeat every 12.5 cm of height: at
 # 400x300 a 128-px texture then maps about 1-2 texels to a pixel (no mip-maps needed).
 TEXTURE_TILES = (2.0, 8.0)
-
-
-def render_id(sim_id: str, seed: int, index: int, settings: dict[str, Any]) -> str:
-    """``<sim_id>-s<seed>-<index>-<hash of the settings>``: the same inputs, the same id."""
-    blob = json.dumps({"sim_id": sim_id, "seed": seed, "index": index, **settings}, sort_keys=True, default=str)
-    return f"{sim_id}-s{seed}-{index:03d}-{hashlib.sha1(blob.encode()).hexdigest()[:6]}"
 
 
 def write_png(path: Path, image: np.ndarray) -> None:
@@ -46,8 +35,20 @@ def write_png(path: Path, image: np.ndarray) -> None:
 
     if image.ndim == 3:  # OpenCV wants BGR(A)
         image = image[..., [2, 1, 0, 3]] if image.shape[2] == 4 else image[..., ::-1]
-    if not cv2.imwrite(str(path), np.ascontiguousarray(image)):
-        raise UserError(f"cannot write {path} (disk full or not writable?)")
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(image))
+    if not ok:
+        raise ValueError(f"OpenCV cannot encode a {image.shape} {image.dtype} image as PNG")
+    _write_file(path, data.tobytes())
+
+
+def _write_file(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path``; a full disk is a DiskFull error (no fsync: a frame of an
+    incomplete record is rewritten whole by the next run, and meta.json is fsynced last)."""
+    try:
+        with open(path, "wb") as f:
+            f.write(data)
+    except OSError as exc:
+        raise disk_error(path, exc) from exc
 
 
 class FrameWriter:
@@ -184,49 +185,3 @@ def render_record(renderer: Renderer, scene: SimulationScene, record: Path, vari
         "wall_time_s": time.perf_counter() - started, **(extra_meta or {}),
     })
     return record
-
-
-def render_simulation(sim_dir: Path, out_dir: Path, n: int, seed: int, overrides: dict | None = None,
-                      width: int = 400, height: int = 300, negative_share: float = 0.0, progress: bool = True,
-                      viewpoints: str = "all", frame_stride: int = 1) -> list[Path]:
-    """Render ``n`` sequences of the SimulationRecord ``sim_dir`` into ``out_dir/<render_id>/``.
-
-    ``overrides`` fixes render variables (keys of
-    :data:`pourgen.render.variables.OVERRIDE_KEYS`, e.g. ``{"ior": 1.33, "reflectivity":
-    "none", "viewpoint": 3}``); the others are drawn from the seed. ``negative_share`` is
-    the probability of a sequence without liquid; ``viewpoints`` "all" or "paper";
-    ``frame_stride`` renders every n-th simulation frame. Returns the RenderRecord folders.
-    """
-    if n < 0:
-        raise UserError(f"n = {n}: the number of sequences must be >= 0")
-    if frame_stride < 1:
-        raise UserError(f"frame stride {frame_stride} must be >= 1")
-    if not (16 <= width <= 4096 and 16 <= height <= 4096):
-        raise UserError(f"image size {width}x{height}: width and height must lie in [16, 4096]")
-    scene = SimulationScene(Path(sim_dir))
-    out_dir = Path(out_dir)
-    overrides = dict(overrides or {})
-    settings = {"width": width, "height": height, "negative_share": negative_share, "viewpoints": viewpoints,
-                "frame_stride": frame_stride, "overrides": overrides}
-    jobs = []
-    for index in range(n):
-        rng = generator(seed, "render", scene.sim_id, index)
-        variables = apply_overrides(sample_render_variables(rng, negative_share, viewpoints), overrides)
-        jobs.append((index, render_id(scene.sim_id, seed, index, settings), variables))
-    paths: list[Path] = []
-    renderer = None
-    try:
-        for index, rid, variables in jobs:
-            record = out_dir / rid
-            paths.append(record)
-            if is_complete(record):
-                continue
-            if renderer is None:
-                renderer = Renderer(width, height)
-            render_record(renderer, scene, record, variables, seed=seed, index=index, frame_stride=frame_stride,
-                          progress=progress, extra_meta={"overrides": overrides, "negative_share": negative_share,
-                                                         "viewpoints": viewpoints})
-    finally:
-        if renderer is not None:
-            renderer.release()
-    return paths

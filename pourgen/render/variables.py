@@ -1,17 +1,34 @@
-"""Render variables: drawn per sequence from a numpy Generator over the paper's space.
+"""Render variables: drawn per sequence from a numpy Generator over the paper's space,
+or from what a render config says for each.
 
-The space itself (48 viewpoints = 8 azimuths x 2 pitches x 3 distances, 8 background
+The paper's space (48 viewpoints = 8 azimuths x 2 pitches x 3 distances, 8 background
 videos, 6 pourer and 6 target textures, reflectivity normal/none, IOR air-like/low-water/
-water) is data in :mod:`pourgen.variants`. Every variable is always drawn, in a fixed
-order, so fixing one with an override leaves the others as they were.
+water) is data in :mod:`pourgen.variants`. A render config (``[render]``, ``--set
+render.KEY=VALUE``) may set any variable of :data:`VARIABLES` to
+
+- a fixed value: ``ior = 1.5``, ``ior = "water"``, ``pourer_texture = "logo.png"``;
+- a list to draw from uniformly: ``ior = [1.0, 1.2, 1.5]``;
+- a range to draw from uniformly: ``ior = "1.0..1.6"`` (integers for the indices:
+  ``viewpoint = "0..7"``);
+- for image sources (textures, background videos, environments): a folder or a glob of
+  the user's files, ``background_video = "clips/*.mp4"``, drawn from uniformly.
+
+Every draw happens whatever the config says, in a fixed order (the paper's variables
+first, as they always were, then one uniform number per entry of :data:`VARIABLES`), so
+fixing or widening one variable leaves the others as they were. Adding a variable is a
+field of :class:`RenderVariables` (the renderer reads it), a row of :data:`VARIABLES` and
+a ``variable(...)`` line in :class:`pourgen.config.RenderConfig`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import glob
+import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -55,25 +72,6 @@ def _name_of(levels: dict[str, float], value: float) -> str | None:
     return next((k for k, v in levels.items() if v == value), None)
 
 
-def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.0,
-                            viewpoints: str = "all") -> RenderVariables:
-    """Draw one sequence's variables: uniform over each factor of the space; a negative
-    (no liquid) with probability ``negative_share``; ``viewpoints`` "all" (48) or "paper" (6)."""
-    if not 0.0 <= negative_share <= 1.0:
-        raise UserError(f"negative share {negative_share} must lie in [0, 1]")
-    if viewpoints not in ("all", "paper"):
-        raise UserError(f"viewpoints {viewpoints!r} must be 'all' or 'paper'")
-    pool = range(len(space.VIEWPOINTS)) if viewpoints == "all" else space.PAPER_VIEWPOINTS
-    negative = bool(rng.random() < negative_share)
-    viewpoint = int(pool[int(rng.integers(len(pool)))])
-    video = int(rng.integers(space.BACKGROUND_VIDEOS))
-    pourer = int(rng.integers(space.POURER_TEXTURES))
-    target = int(rng.integers(space.TARGET_TEXTURES))
-    reflectivity = float(list(space.REFLECTIVITY.values())[int(rng.integers(len(space.REFLECTIVITY)))])
-    ior = float(list(space.IOR.values())[int(rng.integers(len(space.IOR)))])
-    return RenderVariables(viewpoint, video, pourer, target, reflectivity, ior, negative)
-
-
 def _index_or_path(key: str, value: Any, count: int) -> int | str:
     if isinstance(value, bool):
         raise UserError(f"{key} = {value!r}: expected an index 0-{count - 1} or a file path")
@@ -108,8 +106,163 @@ def _flag(key: str, value: Any) -> bool:
     raise UserError(f"{key} = {value!r}: expected true or false")
 
 
-OVERRIDE_KEYS = ("viewpoint", "background_video", "pourer_texture", "target_texture", "reflectivity", "ior",
-                 "negative", "environment", "highlights", "hfov_deg")
+def _viewpoint(key: str, value: Any) -> int:
+    n = len(space.VIEWPOINTS)
+    if isinstance(value, str) and value.isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < n:
+        raise UserError(f"{key} = {value!r}: expected an index 0-{n - 1} (see `pourgen variants --render-space`)")
+    return value
+
+
+def _number(lo: float, hi: float) -> Callable[[str, Any], float]:
+    def check(key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+            raise UserError(f"{key} = {value!r}: expected a number in [{lo}, {hi}]")
+        return float(value)
+    return check
+
+
+def _environment(key: str, value: Any) -> str:
+    if value == "lab":
+        return value
+    if not (isinstance(value, str) and Path(value).expanduser().is_file()):
+        raise UserError(f"{key} = {value!r}: expected 'lab' or the path of an equirectangular image")
+    return str(Path(value).expanduser().resolve())
+
+
+@dataclass(frozen=True)
+class Variable:
+    """What values a render variable takes. ``check(key, value)`` validates one fixed value
+    and returns it normalised (a UserError names a bad one); ``numeric`` is "int" or "float"
+    when a range ``"lo..hi"`` makes sense; ``files``: it may be a folder or glob of files."""
+
+    check: Callable[[str, Any], Any]
+    numeric: str | None = None
+    files: bool = False
+
+
+#: every render variable a config may set, in the order of their draws (append new ones)
+VARIABLES: dict[str, Variable] = {
+    "viewpoint": Variable(_viewpoint, "int"),
+    "background_video": Variable(lambda k, v: _index_or_path(k, v, space.BACKGROUND_VIDEOS), "int", files=True),
+    "pourer_texture": Variable(lambda k, v: _index_or_path(k, v, space.POURER_TEXTURES), "int", files=True),
+    "target_texture": Variable(lambda k, v: _index_or_path(k, v, space.TARGET_TEXTURES), "int", files=True),
+    "reflectivity": Variable(lambda k, v: _level(k, v, space.REFLECTIVITY, 0.0, 1.0), "float"),
+    "ior": Variable(lambda k, v: _level(k, v, space.IOR, 1.0, 3.0), "float"),
+    "environment": Variable(_environment, files=True),
+    "highlights": Variable(_flag),
+    "hfov_deg": Variable(_number(10.0, 120.0), "float"),
+}
+
+_NUMBER = r"(-?\d+(?:\.\d+)?(?:[eE]-?\d+)?)"
+_RANGE = re.compile(rf"^\s*{_NUMBER}\s*\.\.\s*{_NUMBER}\s*$")
+_GLOB = re.compile(r"[*?[]")
+
+
+def _is_file_set(value: Any) -> bool:
+    return isinstance(value, str) and (bool(_GLOB.search(value)) or Path(value).expanduser().is_dir())
+
+
+def parse_spec(name: str, raw: Any) -> dict[str, Any] | None:
+    """The spec of variable ``name`` from a config value: None (drawn from the paper's space
+    or its default), ``{"fixed": v}``, ``{"choices": [v, ...]}``, ``{"range": [lo, hi]}`` or
+    ``{"files": pattern}`` (a folder or glob, listed by :func:`resolve_spec`). A UserError
+    names the key and what is allowed."""
+    key = f"render.{name}"
+    var = VARIABLES[name]
+    if raw is None:
+        return None
+    if isinstance(raw, (list, tuple)):
+        if not raw:
+            raise UserError(f"{key} = []: give at least one value to draw from")
+        return {"choices": [var.check(key, v) for v in raw]}
+    if isinstance(raw, str) and _RANGE.match(raw):
+        if var.numeric is None:
+            raise UserError(f"{key} = {raw!r}: a range lo..hi needs a numeric variable")
+        lo, hi = (float(x) for x in _RANGE.match(raw).groups())
+        if var.numeric == "int":
+            if not (lo.is_integer() and hi.is_integer()):
+                raise UserError(f"{key} = {raw!r}: a range of indices takes integers, e.g. 0..5")
+            lo, hi = int(lo), int(hi)
+        if not lo <= hi:
+            raise UserError(f"{key} = {raw!r}: the range's low end must not exceed its high end")
+        return {"range": [var.check(key, lo), var.check(key, hi)]}
+    if var.files and _is_file_set(raw):
+        resolve_spec(name, {"files": raw})  # at least one file, now
+        return {"files": raw}
+    return {"fixed": var.check(key, raw)}
+
+
+def resolve_spec(name: str, spec: dict[str, Any] | None) -> dict[str, Any] | None:
+    """``spec`` with a folder or glob listed as ``{"choices": [files, sorted]}``."""
+    if spec is None or "files" not in spec:
+        return spec
+    pattern = Path(spec["files"]).expanduser()
+    if pattern.is_dir():
+        files = sorted(p for p in pattern.iterdir() if p.is_file() and not p.name.startswith("."))
+    else:
+        files = sorted(Path(p) for p in glob.glob(str(pattern)) if Path(p).is_file())
+    if not files:
+        raise UserError(f"render.{name} = {spec['files']!r}: no files there")
+    return {"choices": [str(p.resolve()) for p in files]}
+
+
+def anchor_paths(name: str, raw: Any, base: Path) -> Any:
+    """``raw`` with relative file paths, folders and globs made relative to ``base`` (the
+    folder of the config file they were written in)."""
+    if not VARIABLES[name].files:
+        return raw
+    if isinstance(raw, (list, tuple)):
+        return [anchor_paths(name, v, base) for v in raw]
+    if isinstance(raw, str) and raw != "lab" and not raw.isdigit() and not _RANGE.match(raw):
+        path = Path(raw).expanduser()
+        return raw if path.is_absolute() else os.path.abspath(base / path)
+    return raw
+
+
+def _pick(spec: dict[str, Any], u: float, numeric: str | None) -> Any:
+    """The value of ``spec`` for a uniform number ``u`` in [0, 1)."""
+    if "fixed" in spec:
+        return spec["fixed"]
+    if "choices" in spec:
+        items = spec["choices"]
+        return items[min(int(u * len(items)), len(items) - 1)]
+    lo, hi = spec["range"]
+    if numeric == "int":
+        return lo + min(int(u * (hi - lo + 1)), hi - lo)
+    return float(lo + u * (hi - lo))
+
+
+def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.0, viewpoints: str = "all",
+                            specs: dict[str, dict[str, Any] | None] | None = None) -> RenderVariables:
+    """Draw one sequence's variables: uniform over each factor of the paper's space; a
+    negative (no liquid) with probability ``negative_share``; ``viewpoints`` "all" (48)
+    or "paper" (6); then each variable that ``specs`` (name -> :func:`resolve_spec`'d
+    spec) sets takes its value from its spec."""
+    if not 0.0 <= negative_share <= 1.0:
+        raise UserError(f"negative share {negative_share} must lie in [0, 1]")
+    if viewpoints not in ("all", "paper"):
+        raise UserError(f"viewpoints {viewpoints!r} must be 'all' or 'paper'")
+    pool = range(len(space.VIEWPOINTS)) if viewpoints == "all" else space.PAPER_VIEWPOINTS
+    negative = bool(rng.random() < negative_share)
+    viewpoint = int(pool[int(rng.integers(len(pool)))])
+    video = int(rng.integers(space.BACKGROUND_VIDEOS))
+    pourer = int(rng.integers(space.POURER_TEXTURES))
+    target = int(rng.integers(space.TARGET_TEXTURES))
+    reflectivity = float(list(space.REFLECTIVITY.values())[int(rng.integers(len(space.REFLECTIVITY)))])
+    ior = float(list(space.IOR.values())[int(rng.integers(len(space.IOR)))])
+    drawn = RenderVariables(viewpoint, video, pourer, target, reflectivity, ior, negative)
+    changes = {}
+    for name, var in VARIABLES.items():
+        u = float(rng.random())  # drawn for every variable, set or not
+        spec = (specs or {}).get(name)
+        if spec is not None:
+            changes[name] = _pick(spec, u, var.numeric)
+    return dataclasses.replace(drawn, **changes)
+
+
+OVERRIDE_KEYS = (*VARIABLES, "negative")
 
 
 def apply_overrides(variables: RenderVariables, overrides: dict[str, Any] | None) -> RenderVariables:
@@ -118,31 +271,10 @@ def apply_overrides(variables: RenderVariables, overrides: dict[str, Any] | None
     changes: dict[str, Any] = {}
     for raw_key, value in (overrides or {}).items():
         key = raw_key.removeprefix("render.")
-        if key == "viewpoint":
-            n = len(space.VIEWPOINTS)
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < n:
-                raise UserError(f"viewpoint = {value!r}: expected an index 0-{n - 1} "
-                                "(see `pourgen variants --render-space`)")
-            changes[key] = value
-        elif key == "background_video":
-            changes[key] = _index_or_path(key, value, space.BACKGROUND_VIDEOS)
-        elif key in ("pourer_texture", "target_texture"):
-            count = space.POURER_TEXTURES if key == "pourer_texture" else space.TARGET_TEXTURES
-            changes[key] = _index_or_path(key, value, count)
-        elif key == "reflectivity":
-            changes[key] = _level(key, value, space.REFLECTIVITY, 0.0, 1.0)
-        elif key == "ior":
-            changes[key] = _level(key, value, space.IOR, 1.0, 3.0)
-        elif key in ("negative", "highlights"):
+        if key == "negative":
             changes[key] = _flag(key, value)
-        elif key == "environment":
-            if value != "lab" and not (isinstance(value, str) and Path(value).expanduser().is_file()):
-                raise UserError(f"environment = {value!r}: expected 'lab' or the path of an equirectangular image")
-            changes[key] = value if value == "lab" else str(Path(value).expanduser().resolve())
-        elif key == "hfov_deg":
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 10.0 <= value <= 120.0:
-                raise UserError(f"hfov_deg = {value!r}: expected a number of degrees in [10, 120]")
-            changes[key] = float(value)
+        elif key in VARIABLES:
+            changes[key] = VARIABLES[key].check(key, value)
         else:
             raise UserError(f"unknown render variable {raw_key!r}: allowed are {', '.join(OVERRIDE_KEYS)}")
     return dataclasses.replace(variables, **changes)

@@ -122,24 +122,137 @@ def seeded(reference: Path, out: Path) -> Path:
 
 
 def test_failing_job_is_retried_then_reported(reference, tmp_path):
+    """A real failure of one job (its record folder is taken by a file: NotADirectoryError)
+    is retried, then reported with its log; the other jobs complete; fixed, a rerun finishes."""
     out = seeded(reference, tmp_path / "ds")
     bad = "render:cup-bowl-f60-slow-r0001"
-    for mode, attempts, words, code in (("raise", 2, "injected failure", 1), ("crash", 2, "exited with code 9", 1),
-                                        ("user", 1, "injected bad input", 2)):
-        result = generate(tiny_config(tmp_path), out, "--retries", "1",
-                          env={"POURGEN_FAIL_JOB": bad, "POURGEN_FAIL_MODE": mode})
-        assert result.returncode == code, result.stdout + result.stderr
-        if code == 2:  # bad input inside a job: a one-line error naming the job and the problem
-            last = result.stderr.strip().splitlines()[-1]
-            assert last.startswith("pourgen: error: 1 job(s) refused") and bad in last and words in last, last
-        line = next(line for line in result.stdout.splitlines() if line.startswith("FAILED"))
-        # A retry that would repeat the failure (bad input) is not made.
-        assert bad in line and f"after {attempts} attempt(s)" in line and "log:" in line
-        assert words in line
-        ids = [json.loads(x)["render_id"] for x in (out / "index.jsonl").read_text().splitlines()]
-        assert len(ids) == 2 and "cup-bowl-f60-slow-r0001" not in ids, "the rest completed"
+    blocker = out / "renders" / "cup-bowl-f60-slow-r0001"
+    blocker.parent.mkdir(parents=True)
+    blocker.write_text("not a record folder")
+    result = generate(tiny_config(tmp_path), out, "--retries", "1")
+    assert result.returncode == 1, result.stdout + result.stderr
+    line = next(line for line in result.stdout.splitlines() if line.startswith("FAILED"))
+    assert bad in line and "after 2 attempt(s)" in line and "log:" in line and "NotADirectoryError" in line, line
+    log = (out / "logs" / "render_cup-bowl-f60-slow-r0001.log").read_text()
+    assert log.count("Traceback") == 2, "an unexpected error keeps its traceback, per attempt"
+    ids = [json.loads(x)["render_id"] for x in (out / "index.jsonl").read_text().splitlines()]
+    assert len(ids) == 2 and "cup-bowl-f60-slow-r0001" not in ids, "the rest completed"
+    blocker.unlink()
     result = generate(tiny_config(tmp_path), out)
     assert result.returncode == 0 and len((out / "index.jsonl").read_text().splitlines()) == 3
+
+
+def test_worker_results_are_typed(reference, tmp_path):
+    """The worker's structured result names the kind of a real failure; no log is parsed."""
+    from pourgen.config import DatasetConfig, load_config
+    from pourgen.pipeline.plan import plan_jobs
+    from pourgen.pipeline.worker import run
+
+    cfg = load_config(DatasetConfig, tiny_config(tmp_path))
+    job = next(j for j in plan_jobs(cfg) if j.kind == "render").as_dict()
+    result = run(tmp_path / "empty", job)  # its simulation is missing: bad input
+    assert result == {"key": job["key"], "ok": False, "kind": "bad-input", "message": result["message"]}
+    assert "no record" in result["message"]
+    out = seeded(reference, tmp_path / "ds")
+    assert run(out, job) == {"key": job["key"], "ok": True, "kind": None, "message": None}
+    assert (out / job["record"] / "meta.json").is_file()
+
+
+RERENDER = """
+name = "tiny-ior"
+seed = 5
+[sim]
+from = "{source}"
+[render]
+width = 96
+height = 72
+renders_per_sim = 3
+negative_share = 0.34
+viewpoints = "paper"
+ior = 1.45
+"""
+
+
+@pytest.fixture(scope="module")
+def rerendered(reference, tmp_path_factory) -> tuple[Path, dict[str, bytes]]:
+    """A second dataset taking its simulations from the reference, the IOR fixed at 1.45;
+    and the reference's files before it ran."""
+    tmp = tmp_path_factory.mktemp("rerender")
+    before = {p.relative_to(reference).as_posix(): p.read_bytes() for p in reference.rglob("*") if p.is_file()}
+    result = generate(tiny_config(tmp, RERENDER.format(source=os.path.relpath(reference, tmp))), tmp / "new")
+    assert result.returncode == 0, result.stdout + result.stderr
+    return tmp / "new", before
+
+
+def test_rerender_from_a_dataset_simulates_nothing_and_trains(reference, rerendered, tmp_path):
+    out, before = rerendered
+    after = {p.relative_to(reference).as_posix(): p.read_bytes() for p in reference.rglob("*") if p.is_file()}
+    assert after == before, "the source dataset is only read"
+    assert not (out / "sims").exists() and not list((out / "logs").glob("simulate*")), "nothing simulated"
+    info = json.loads((out / "dataset.json").read_text())
+    assert info["planned"] == {"simulations": 0, "sequences": 3} and info["sims_from"] == str(reference.resolve())
+    entries = [json.loads(line) for line in (out / "index.jsonl").read_text().splitlines()]
+    assert sorted(e["path"] for e in entries) == sorted(f"renders/{p.name}" for p in (out / "renders").iterdir())
+    assert len(entries) == 3 and sum(e["negative"] for e in entries) == 1
+    old = {e["render_id"]: json.loads((reference / e["path"] / "meta.json").read_text())["variables"]
+           for e in map(json.loads, (reference / "index.jsonl").read_text().splitlines())}
+    for e in entries:
+        meta = json.loads((out / e["path"] / "meta.json").read_text())
+        assert meta["variables"]["ior"] == 1.45 and meta["config"]["ior"] == 1.45
+        assert meta["variable_specs"] == {"ior": {"fixed": 1.45}}
+        assert (out / e["path"] / meta["sim_path"]).resolve() == (reference / "sims" / e["sim_id"]).resolve()
+        # the other variables are drawn as before: fixing one leaves the rest
+        assert {k: v for k, v in meta["variables"].items() if not k.startswith("ior")} == \
+            {k: v for k, v in old[e["render_id"]].items() if not k.startswith("ior")}
+    config = tmp_path / "train.toml"
+    config.write_text(TRAIN_TINY)
+    run = subprocess.run([sys.executable, "-m", "pourgen", "train", "--dataset", str(out), "--model", "cnn",
+                          "--task", "detection", "--config", str(config), "-o", str(tmp_path / "run")],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert (tmp_path / "run" / "final.pt").is_file()
+
+
+TRAIN_TINY = """
+threads = 1
+[data]
+size = [64, 48]
+crop_size = [32, 32]
+workers = 0
+stat_frames = 8
+test_fraction = 0.34
+[model]
+fc_channels = 8
+[optim]
+crop_steps = 2
+full_steps = 2
+crop_batch = 2
+batch = 2
+unroll = 2
+checkpoint_every = 2
+log_every = 1
+[detection.model]
+conv_channels = [4, 4, 8, 8, 8]
+"""
+
+
+def test_render_command_gives_the_same_files_as_generate(reference, rerendered, tmp_path):
+    """`pourgen render` of the reference's simulation with the same settings: the same
+    render ids, negatives, seeds and files as the generated re-render (its sibling)."""
+    out, _ = rerendered
+    other = out.parent / "by-render"
+    cmd = [sys.executable, "-m", "pourgen", "render", str(reference / "sims" / "cup-bowl-f60-slow"), "-o", str(other),
+           "-n", "3", "--seed", "5", "--width", "96", "--height", "72", "--negative-share", "0.34",
+           "--viewpoints", "paper", "--set", "render.ior=1.45", "--workers", "2"]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert tree(other / "renders") == tree(out / "renders")
+    assert (other / "index.jsonl").read_bytes() == (out / "index.jsonl").read_bytes()
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "3 jobs already done" in again.stdout, "resumable: nothing redone"
+    refused = subprocess.run(cmd[:-4] + ["--seed", "6"], capture_output=True, text=True, timeout=600)
+    assert refused.returncode == 2 and refused.stderr.strip().startswith("pourgen: error: ")
+    assert len(refused.stderr.strip().splitlines()) == 1 and "another config" in refused.stderr
 
 
 def test_ray_executor_gives_the_same_index(reference, tmp_path):
@@ -161,9 +274,13 @@ def test_full_disk_is_a_clear_error_and_keeps_complete_records(reference, tmp_pa
         pytest.skip("cannot mount a small tmpfs here (needs root)")
     try:
         out = mount / "ds"
-        result = generate(tiny_config(tmp_path), out, "--retries", "0")
+        result = generate(tiny_config(tmp_path), out, "--retries", "2")
         assert result.returncode == 2, result.stdout + result.stderr
-        assert "disk full" in result.stderr and "Traceback" not in result.stderr.splitlines()[-1]
+        lines = result.stderr.strip().splitlines()
+        assert lines[-1].startswith("pourgen: error: disk full: ") and "Traceback" not in result.stderr, lines
+        ran = [line for line in result.stdout.splitlines() if line.startswith("FAILED") and "not run" not in line]
+        assert ran and all("after 1 attempt(s)" in line for line in ran), "a full disk is not retried"
+        assert any("disk full while writing" in line for line in ran), ran
         from pourgen.records import RenderRecord, SimulationRecord, is_complete
 
         for rec in out.glob("renders/*"):

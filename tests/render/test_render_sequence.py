@@ -14,10 +14,12 @@ import cv2
 import numpy as np
 import pytest
 
+from pourgen.config import RenderConfig, load_section
 from pourgen.errors import UserError
+from pourgen.pipeline.generate import render_dataset
+from pourgen.pipeline.plan import plan_renders, sims_from_records
 from pourgen.records import VISIBLE_LIQUID, RenderRecord
 from pourgen.render.gl import EGL_PACKAGES
-from pourgen.render.sequence import render_simulation
 from pourgen.render.synthetic import write_synthetic_simulation
 
 W, H, FRAMES = 64, 48, 6
@@ -33,8 +35,17 @@ def _tree_digest(folder: Path) -> dict[str, tuple[str, int]]:
             for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _render(sim_dir: Path, out: Path, **kw):
-    return render_simulation(sim_dir, out, width=W, height=H, progress=False, **kw)
+def _render(sim_dir: Path, out: Path, n: int, seed: int, overrides: dict | None = None, negative_share: float = 0.0):
+    """The record folders of `pourgen render` (in this process) with render variables fixed
+    by ``overrides``; "negative" fixes the negative share at 1 or 0."""
+    fixed = dict(overrides or {})
+    if "negative" in fixed:
+        negative_share = 1.0 if fixed.pop("negative") else 0.0
+    config = load_section(RenderConfig, "render", values=dict(fixed, width=W, height=H, renders_per_sim=n,
+                                                              negative_share=negative_share))
+    summary = render_dataset([sim_dir], out, config, seed=seed, executor="inline", progress=False)
+    assert not summary.failed, summary.report()
+    return [out / job.record for job in plan_renders(seed, config, sims_from_records([sim_dir]))]
 
 
 def test_record_layout_and_meta(sim_dir, tmp_path):
@@ -84,8 +95,8 @@ def test_same_seed_gives_byte_identical_pngs_and_skips_complete(sim_dir, tmp_pat
     stamp = (a[0] / "meta.json").stat().st_mtime_ns
     assert _render(sim_dir, tmp_path / "a", n=2, seed=7) == a
     assert (a[0] / "meta.json").stat().st_mtime_ns == stamp  # complete records are skipped
-    other = _render(sim_dir, tmp_path / "a", n=1, seed=8)
-    assert other[0].name != a[0].name
+    with pytest.raises(UserError, match="another config"):  # a folder holds the renders of one seed
+        _render(sim_dir, tmp_path / "a", n=1, seed=8)
 
 
 def test_incomplete_record_is_replaced(sim_dir, tmp_path):
@@ -131,8 +142,8 @@ def test_negative_sequence_equals_matched_index_sequence_without_highlights(sim_
     """End to end: with the same seed, a negative and a liquid of IOR 1.0, no reflection and
     no highlights give byte-identical rgb PNGs (the liquid is seen only through optics)."""
     fixed = {"viewpoint": 20, "background_video": 1}
-    (neg,) = _render(sim_dir, tmp_path, n=1, seed=4, overrides={**fixed, "negative": True})
-    (pos,) = _render(sim_dir, tmp_path, n=1, seed=4, overrides={**fixed, "negative": False, "ior": 1.0,
+    (neg,) = _render(sim_dir, tmp_path / "neg", n=1, seed=4, overrides={**fixed, "negative": True})
+    (pos,) = _render(sim_dir, tmp_path / "pos", n=1, seed=4, overrides={**fixed, "negative": False, "ior": 1.0,
                                                                 "reflectivity": "none", "highlights": False})
     liquid_seen = False
     for f in sorted((neg / "rgb").iterdir()):
