@@ -194,12 +194,11 @@ class _Run:
         """(pourer, target, flight, spilled) m^3 now, the pourer at its frame pose: sums of
         one read of the solver's mass field (float64, as the solver's own volume sums)."""
         mass = self.solver.mass_field()
-        cell_m3 = self.units.dx_m**3
         pose = self.scene.pourer_pose(frame / self.fps)
         pourer_mask = self.scene.cavity_mask(self.scene.pourer, pose, self.centres)
 
         def volume(mask=None) -> float:
-            return float(np.sum(mass if mask is None else mass[mask], dtype=np.float64)) * cell_m3
+            return self.units.to_si_volume(float(np.sum(mass if mask is None else mass[mask], dtype=np.float64)))
 
         total = volume()
         pourer = volume(pourer_mask)

@@ -263,6 +263,9 @@ def test_ray_executor_gives_the_same_index(reference, tmp_path):
     assert result.returncode == 0, result.stdout + result.stderr
     assert (out / "index.jsonl").read_bytes() == (reference / "index.jsonl").read_bytes()
     assert tree(out) == tree(reference)
+    ids = [json.loads(line)["render_id"] for line in (out / "index.jsonl").read_text().splitlines()]
+    logs = sorted(p.name for p in (out / "logs").glob("*.log"))
+    assert logs == sorted(f"render_{rid}.log" for rid in ids), "a log per Ray task, as per local worker"
 
 
 def test_full_disk_is_a_clear_error_and_keeps_complete_records(reference, tmp_path):
