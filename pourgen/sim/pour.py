@@ -209,7 +209,8 @@ class _Run:
     def coherence(self, record_dir: Path, frames: int) -> list:
         """The airborne liquid's pieces in each frame written (:mod:`pourgen.sim.coherence`)."""
         sc, fps = self.scene, self.fps
-        bodies = [(Body.from_meshes(sc.pourer.cavity, self.pourer_solid), [sc.pourer_pose(k / fps) for k in range(frames)]),
+        bodies = [(Body.from_meshes(sc.pourer.cavity, self.pourer_solid),
+                   [sc.pourer_pose(k / fps) for k in range(frames)]),
                   (Body.from_meshes(sc.target.cavity, self.target_solid), [sc.target_pose] * frames)]
         paths = [record_dir / "liquid" / frame_name(k, "ply") for k in range(frames)]
         return liquid_coherence(paths, bodies, SPILL_LAYER_CELLS * sc.dx_m)
