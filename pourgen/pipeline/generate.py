@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pourgen import __version__
-from pourgen.config import DatasetConfig, RenderConfig, to_dict
+from pourgen.config import DatasetConfig, RenderConfig, from_mapping, to_dict
 from pourgen.errors import UserError
 from pourgen.pipeline.executors import Failure, make_executor
 from pourgen.pipeline.plan import Job, is_done, plan_jobs, plan_renders, sims_from_records
@@ -60,10 +60,27 @@ def _earlier(dataset_dir: Path) -> dict | None:
     return read_json(path) if path.is_file() else None
 
 
-def _check_same(dataset_dir: Path, earlier: dict | None, config: dict) -> None:
-    if earlier is not None and earlier.get("config") != config:
+def _check_same(dataset_dir: Path, earlier: dict | None, config: dict, canonical) -> None:
+    """A UserError unless the dataset in ``dataset_dir`` (if any) was made with ``config``.
+    Both go through ``canonical`` (config dict -> config dict, through the dataclass), so a
+    config key added since, at its default, does not count as a change."""
+    if earlier is None:
+        return
+    try:
+        same = canonical(earlier.get("config") or {}) == canonical(config)
+    except (UserError, KeyError, TypeError):  # not a config this version reads
+        same = False
+    if not same:
         raise UserError(f"{dataset_dir} holds a dataset made with another config: "
                         "use a new folder, or the same config to resume it")
+
+
+def _canonical_dataset(config: dict) -> dict:
+    return to_dict(from_mapping(DatasetConfig, config))
+
+
+def _canonical_render(config: dict) -> dict:
+    return {**config, "render": to_dict(from_mapping(RenderConfig, config["render"], "render"))}
 
 
 def _disk_bytes(folder: Path) -> int:
@@ -78,7 +95,7 @@ def generate_dataset(config: DatasetConfig, dataset_dir: Path, executor: str = "
     jobs = plan_jobs(config)
     if config.sim.from_dataset and Path(config.sim.from_dataset).resolve() == dataset_dir.resolve():
         raise UserError(f"sim.from is the output folder {dataset_dir}: write the new dataset elsewhere")
-    _check_same(dataset_dir, _earlier(dataset_dir), to_dict(config))
+    _check_same(dataset_dir, _earlier(dataset_dir), to_dict(config), _canonical_dataset)
     info = {"config": to_dict(config)}
     if config.sim.from_dataset:
         info["sims_from"] = config.sim.from_dataset
@@ -97,7 +114,7 @@ def render_dataset(sim_dirs: list[Path], dataset_dir: Path, render: RenderConfig
     jobs = plan_renders(seed, render, sources)
     config = {"name": "render", "seed": seed, "render": to_dict(render)}
     earlier = _earlier(dataset_dir)
-    _check_same(dataset_dir, earlier, config)
+    _check_same(dataset_dir, earlier, config, _canonical_render)
     sims = sorted({*(earlier or {}).get("sims", []), *(s.sim_dir for s in sources)})
     return _run_plan(dataset_dir, jobs, {"config": config, "sims": sims}, executor, address, workers, retries,
                      progress)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from pourgen.config import DatasetConfig, load_config
 from pourgen.pipeline.executors import _Scheduler
 from pourgen.pipeline.plan import plan_jobs
@@ -60,3 +62,21 @@ def test_scheduler_orders_retries_and_propagates_failure(tmp_path):
     last = rest[0]
     assert sched.errored(last, "bad input", "log", kind="bad-input") is False, "no retry for a repeatable failure"
     assert failed[last.key].attempts == 1
+
+
+def test_a_dataset_made_before_a_config_key_existed_still_resumes(tmp_path):
+    """dataset.json from a version without a key (at its default now) is the same config;
+    a changed value is another."""
+    from pourgen.config import to_dict
+    from pourgen.errors import UserError
+    from pourgen.pipeline.generate import _canonical_dataset, _check_same
+
+    cfg = load_config(DatasetConfig, ROOT / "scenes" / "demo.toml")
+    older = to_dict(cfg)
+    del older["render"]["ior"], older["sim"]["from"]
+    _check_same(tmp_path, {"config": older}, to_dict(cfg), _canonical_dataset)
+    changed = {**older, "seed": 1}
+    with pytest.raises(UserError, match="another config"):
+        _check_same(tmp_path, {"config": changed}, to_dict(cfg), _canonical_dataset)
+    with pytest.raises(UserError, match="another config"):
+        _check_same(tmp_path, {"config": {**older, "colour": "red"}}, to_dict(cfg), _canonical_dataset)
