@@ -34,10 +34,9 @@ class DataConfig:
     crop_size: tuple[int, ...] = setting((160, 120), doc="pre-training crop (width, height)", lo=8)
     test_fraction: float = setting(0.2, doc="share of sequences (or sims) held out", lo=0.0, hi=0.9,
                                    lo_open=True)
-    split_by: str = setting("render", doc="hold out whole sequences or whole simulations",
-                            choices=("render", "sim"))
+    split_by: str = setting("sim", doc="hold out whole simulations (or whole sequences: renders "
+                            "of one pour then lie on both sides)", choices=("render", "sim"))
     workers: int = setting(2, doc="DataLoader worker processes (0 = decode in the loop)", lo=0)
-    stat_frames: int = setting(256, doc="frames sampled for the positive rate and the prior", lo=1)
 
     def __post_init__(self) -> None:
         _check(self, "data")
@@ -67,7 +66,8 @@ class OptimConfig:
     full_steps: int = setting(60000, doc="iterations on full images", lo=0)
     crop_batch: int = setting(8, doc="clips per crop batch", lo=1)
     batch: int = setting(4, doc="clips per full-image batch", lo=1)
-    unroll: int = setting(32, doc="lstm unroll length in training (32 / 180 in the paper)", lo=1)
+    unroll: int = setting(32, doc="lstm frames per iteration and lane, the gradient's reach; the "
+                          "state runs on over whole sequences (32 / 180 in the paper)", lo=1)
     pos_weight: float = setting(0.0, doc="weight of liquid pixels in the loss (0 = (1-p)/p from "
                                 "the training split's positive rate p)", lo=0.0)
     max_pos_weight: float = setting(100.0, doc="cap on the automatic pos_weight", lo=1.0)
@@ -75,6 +75,8 @@ class OptimConfig:
     init_from: str = setting("", doc="lstm: crop-trained cnn checkpoint (empty = train one first)")
     log_every: int = setting(20, doc="iterations between loss logs", lo=1)
     checkpoint_every: int = setting(500, doc="iterations between resumable checkpoints", lo=1)
+    snapshot_every: int = setting(0, doc="full-phase iterations between kept weight snapshots "
+                                  "(for the test-AP curve; 0 = none)", lo=0)
 
     def __post_init__(self) -> None:
         _check(self, "optim")

@@ -9,13 +9,17 @@ Two tasks, as in the paper:
   visible, target visible, liquid visible, background), all liquid out, visible or
   hidden (labels B > 0). Labels are resized with nearest neighbour only.
 
-Samples are clips of ``clip_len`` frames (1 for the cnn), optionally cropped around a
-positive pixel of the last frame's target for pre-training. Sample ``i`` is a pure
-function of (seed, rank, i), so a resumed run sees the same data it would have seen.
+Frames are decoded once into a memory-mapped cache (:class:`FrameStore`). The cnn and
+mfcnn train on clips of 1 or ``frames`` frames (:class:`ClipDataset`), optionally
+cropped around a positive pixel of the last frame's target for pre-training; the lstm
+on whole sequences played from frame 0 in chunks (:class:`SequenceStreams`), as it is
+tested. Sample ``i`` (step ``s``) is a pure function of (seed, rank, i), so a resumed
+run sees the same data it would have seen.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -146,46 +150,125 @@ def load_frame(seq: Sequence, frame: int, task: str,
     return x, target_of(labels, task)
 
 
-def load_frames(seq: Sequence, frames: range, task: str,
-                size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """(inputs (n, C, H, W) float32, targets (n, H, W) bool) of consecutive frames."""
-    xs, ys = zip(*(load_frame(seq, k, task, size) for k in frames), strict=True)
-    return np.stack(xs), np.stack(ys)
+class FrameStore:
+    """Every frame of a task at one input size, decoded from the PNGs once.
+
+    Per sequence, three arrays are cached as ``.npy`` files under ``cache_dir``
+    (``<dataset>/.cache/train/<task>-<W>x<H>/`` by default) and read memory-mapped, so
+    runs, DataLoader workers and evaluations share one decoded copy:
+    ``<id>.visible.npy`` (n, H, W) uint8 the visible class (labels A),
+    ``<id>.target.npy`` (n, H, W) bool the task's target, and for detection
+    ``<id>.rgb.npy`` (n, H, W, 3) uint8. A file appears whole or not at all (written
+    to a temporary name, then renamed), so concurrent runs can build the same cache.
+    """
+
+    def __init__(self, task: str, size: tuple[int, int], cache_dir: Path | None = None,
+                 threads: int = 2):
+        if task not in TASKS:
+            raise UserError(f"unknown task {task!r}: allowed tasks are {', '.join(TASKS)}")
+        self.task, self.size, self.threads = task, (int(size[0]), int(size[1])), threads
+        self.cache_dir = None if cache_dir is None else Path(cache_dir)
+        self._arrays: dict[str, dict[str, np.ndarray]] = {}
+
+    @classmethod
+    def for_dataset(cls, dataset_dir: Path, task: str, size: tuple[int, int],
+                    threads: int = 2) -> "FrameStore":
+        folder = Path(dataset_dir) / ".cache" / "train" / f"{task}-{size[0]}x{size[1]}"
+        return cls(task, size, folder, threads)
+
+    def __getstate__(self) -> dict:
+        # DataLoader workers get the store without its arrays and map the cache themselves
+        return {**self.__dict__, "_arrays": {}}
+
+    def _names(self) -> tuple[str, ...]:
+        return ("visible", "target", "rgb") if self.task == "detection" else ("visible", "target")
+
+    def _decode(self, seq: Sequence) -> dict[str, np.ndarray]:
+        def one(k: int) -> tuple[np.ndarray, ...]:
+            labels = read_labels(seq, k, self.size)
+            out = (labels[..., 3], target_of(labels, self.task))
+            return out + ((read_rgb(seq, k, self.size),) if self.task == "detection" else ())
+
+        from concurrent.futures import ThreadPoolExecutor  # cv2 decodes without the GIL
+
+        with ThreadPoolExecutor(max(1, self.threads)) as pool:
+            frames = list(pool.map(one, range(seq.frames)))
+        return {name: np.ascontiguousarray(np.stack([f[j] for f in frames]))
+                for j, name in enumerate(self._names())}
+
+    def arrays(self, seq: Sequence) -> dict[str, np.ndarray]:
+        """{"visible", "target"[, "rgb"]} of ``seq``: every frame, decoded once."""
+        got = self._arrays.get(seq.render_id)
+        if got is not None:
+            return got
+        paths = {n: self.cache_dir / f"{seq.render_id}.{n}.npy" for n in self._names()} \
+            if self.cache_dir is not None else {}
+        if paths and all(p.is_file() for p in paths.values()):
+            try:
+                got = {n: np.load(p, mmap_mode="r") for n, p in paths.items()}
+            except (OSError, ValueError):
+                got = None  # a foreign or damaged cache file: decode again
+            if got is not None and any(a.shape[0] != seq.frames for a in got.values()):
+                got = None
+        if got is None:
+            got = self._decode(seq)
+            if paths:
+                self.cache_dir.mkdir(parents=True, exist_ok=True)
+                for n, p in paths.items():
+                    tmp = p.with_name(f"{p.name}.{os.getpid()}.tmp")
+                    with open(tmp, "wb") as f:
+                        np.save(f, got[n])
+                    os.replace(tmp, p)
+        self._arrays[seq.render_id] = got
+        return got
+
+    def frames(self, seq: Sequence, frames: list[int] | range) -> tuple[np.ndarray, np.ndarray]:
+        """(inputs (n, C, H, W) float32, targets (n, H, W) bool) of ``frames`` of ``seq``,
+        as :func:`load_frame` gives them."""
+        a = self.arrays(seq)
+        idx = np.asarray(list(frames), np.int64)
+        if self.task == "detection":
+            x = a["rgb"][idx].transpose(0, 3, 1, 2).astype(np.float32) / 255.0 - 0.5
+        else:
+            vis = a["visible"][idx]
+            x = np.stack([vis == c for c in TRACKING_CLASSES], axis=1).astype(np.float32)
+        return np.ascontiguousarray(x), np.asarray(a["target"][idx])
+
+    def visible_liquid(self, seq: Sequence) -> np.ndarray:
+        """(n, H, W) bool: the liquid a camera sees in every frame of ``seq``."""
+        return np.asarray(self.arrays(seq)["visible"]) == VISIBLE_LIQUID
 
 
-def target_statistics(seqs: list[Sequence], task: str, size: tuple[int, int], n_frames: int,
-                      seed: int) -> tuple[np.ndarray, float]:
-    """(per-pixel positive rate (H, W) float32, overall positive fraction) over up to
-    ``n_frames`` frames drawn evenly from ``seqs`` (all frames if there are fewer)."""
-    pairs = [(s, k) for s in seqs for k in range(s.frames)]
-    rng = np.random.default_rng(seed)
-    if len(pairs) > n_frames:
-        pairs = [pairs[j] for j in np.sort(rng.choice(len(pairs), n_frames, replace=False))]
-    total = np.zeros((size[1], size[0]), np.float64)
-    for s, k in pairs:
-        total += target_of(read_labels(s, k, size), task)
-    prior = (total / len(pairs)).astype(np.float32)
+def target_prior(store: FrameStore, seqs: list[Sequence]) -> tuple[np.ndarray, float]:
+    """(per-pixel positive rate (H, W) float32, overall positive fraction) over every
+    frame of ``seqs``."""
+    total = np.zeros((store.size[1], store.size[0]), np.float64)
+    n = 0
+    for s in seqs:
+        t = store.arrays(s)["target"]
+        total += np.asarray(t).sum(0)
+        n += t.shape[0]
+    prior = (total / max(n, 1)).astype(np.float32)
     return prior, float(prior.mean())
 
 
 class ClipDataset(Dataset):
-    """Random clips: sample ``i`` -> {"x": (L, C, h, w), "y": (L, 1, h, w), "prev": (1, h, w)}.
+    """Random clips: sample ``i`` -> {"x": (L, C, h, w), "y": (L, 1, h, w)}.
 
-    ``x`` are inputs, ``y`` the targets of every clip frame and ``prev`` the target of
-    the frame before the clip (zeros when the clip starts at frame 0): the lstm's first
-    recurrent input in training. ``pad_start`` lets a clip end before frame L-1 by
-    repeating frame 0 (the mfcnn's view of a sequence's start); otherwise clips lie
-    inside the sequence (clamped to its length). With ``crop`` = (w, h), the clip is
-    cut to a window around a positive pixel of its last target, when one is found in
-    a few draws. Its length is nominal (2**31 - 1): samplers pick the indices.
+    ``x`` are inputs, ``y`` the targets of every clip frame. ``pad_start`` lets a clip
+    end before frame L-1 by repeating frame 0 (the mfcnn's view of a sequence's start);
+    otherwise clips lie inside the sequence (clamped to its length). With ``crop`` =
+    (w, h), the clip is cut to a window around a positive pixel of its last target, when
+    one is found in a few draws. Its length is nominal (2**31 - 1): samplers pick the
+    indices.
     """
 
-    def __init__(self, seqs: list[Sequence], task: str, size: tuple[int, int], clip_len: int,
+    def __init__(self, store: FrameStore, seqs: list[Sequence], clip_len: int,
                  seed: int, rank: int = 0, pad_start: bool = False,
                  crop: tuple[int, int] | None = None, tries: int = 20):
         if not seqs:
             raise UserError("no training sequences")
-        self.seqs, self.task, self.size = seqs, task, tuple(size)
+        self.store, self.seqs, self.size = store, seqs, store.size
         self.clip_len, self.seed, self.rank = clip_len, seed, rank
         self.pad_start, self.crop, self.tries = pad_start, crop, tries
         lengths = np.array([s.frames for s in seqs], np.float64)
@@ -194,7 +277,7 @@ class ClipDataset(Dataset):
     def __len__(self) -> int:
         return 2**31 - 1
 
-    def _clip(self, rng: np.random.Generator) -> tuple[Sequence, list[int], int]:
+    def _clip(self, rng: np.random.Generator) -> tuple[Sequence, list[int]]:
         seq = self.seqs[rng.choice(len(self.seqs), p=self.weights)]
         n = self.clip_len
         if self.pad_start or seq.frames < n:
@@ -204,7 +287,7 @@ class ClipDataset(Dataset):
         else:
             start = int(rng.integers(0, seq.frames - n + 1))
             frames = list(range(start, start + n))
-        return seq, frames, frames[0] - 1
+        return seq, frames
 
     def _window(self, target: np.ndarray, rng: np.random.Generator) -> tuple[int, int] | None:
         ys, xs = np.nonzero(target)
@@ -221,15 +304,13 @@ class ClipDataset(Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         rng = np.random.default_rng([self.seed, self.rank, int(i)])
         for attempt in range(self.tries if self.crop else 1):
-            seq, frames, before = self._clip(rng)
-            xs, ys = load_frames(seq, frames, self.task, self.size)
+            seq, frames = self._clip(rng)
+            xs, ys = self.store.frames(seq, frames)
             if self.crop is None:
                 break
             window = self._window(ys[-1], rng)
             if window is not None or attempt == self.tries - 1:
                 break
-        prev = (target_of(read_labels(seq, before, self.size), self.task) if before >= 0
-                else np.zeros(ys.shape[1:], bool))
         if self.crop is not None:
             cw, ch = self.crop
             if window is None:  # no liquid found: a random window
@@ -238,13 +319,93 @@ class ClipDataset(Dataset):
             x0, y0 = window
             xs = xs[..., y0 : y0 + ch, x0 : x0 + cw]
             ys = ys[..., y0 : y0 + ch, x0 : x0 + cw]
-            prev = prev[y0 : y0 + ch, x0 : x0 + cw]
         return {
             "x": torch.from_numpy(np.ascontiguousarray(xs)),  # (L, C, h, w)
             "y": torch.from_numpy(ys[:, None].astype(np.float32)),  # (L, 1, h, w)
-            "prev": torch.from_numpy(prev[None].astype(np.float32)),  # (1, h, w)
         }
 
+
+class SequenceStreams:
+    """The recurrent network's training data: whole sequences played from frame 0, as at test.
+
+    ``lanes`` streams run side by side (the batch). Each plays training sequences one
+    after another, every one from its first frame to its last (sequence ``e`` of lane
+    ``l`` drawn by (seed, rank, l, e), every sequence equally likely); step ``s`` of
+    training takes the next ``unroll`` frames of every lane. The network carries its
+    state and its own previous prediction from one step to the next, and starts both
+    from zeros where a new sequence begins (``start``), as it does at test. Lane ``l``
+    starts ``l / lanes`` of the way into its first sequence (its state warmed up on the
+    frames before, :meth:`warmup`), so the lanes do not all see a sequence's same phase.
+    Step ``s`` is a pure function of (seed, rank, s), so a resumed run sees the same data.
+    """
+
+    def __init__(self, store: FrameStore, seqs: list[Sequence], lanes: int, unroll: int,
+                 seed: int, rank: int = 0):
+        if not seqs:
+            raise UserError("no training sequences")
+        self.store, self.seqs, self.lanes, self.unroll = store, seqs, lanes, unroll
+        self.seed, self.rank = seed, rank
+        self._episodes: list[list[int]] = [[] for _ in range(lanes)]  # sequence per episode
+        self._ends: list[list[int]] = [[] for _ in range(lanes)]  # stream position after each
+
+    def _episode(self, lane: int, e: int) -> int:
+        while len(self._episodes[lane]) <= e:
+            k = len(self._episodes[lane])
+            j = int(np.random.default_rng([self.seed, self.rank, lane, k]).integers(len(self.seqs)))
+            end = (self._ends[lane][-1] if self._ends[lane] else 0) + self.seqs[j].frames
+            self._episodes[lane].append(j)
+            self._ends[lane].append(end)
+        return self._episodes[lane][e]
+
+    def offset(self, lane: int) -> int:
+        """Stream position of lane ``lane`` at step 0: a share of its first sequence."""
+        return (self.seqs[self._episode(lane, 0)].frames * lane) // self.lanes
+
+    def _at(self, lane: int, pos: int) -> tuple[int, int]:
+        """(sequence index, frame) at stream position ``pos`` of ``lane``."""
+        e = 0
+        while True:
+            j = self._episode(lane, e)
+            if pos < self._ends[lane][e]:
+                return j, pos - (self._ends[lane][e] - self.seqs[j].frames)
+            e += 1
+
+    def _lane_frames(self, lane: int, first: int, n: int) -> dict[str, np.ndarray]:
+        pieces, starts, pos = [], [], first
+        while pos < first + n:
+            j, k = self._at(lane, pos)
+            take = min(first + n - pos, self.seqs[j].frames - k)
+            x, y = self.store.frames(self.seqs[j], range(k, k + take))
+            pieces.append((x, y))
+            starts += [k == 0] + [False] * (take - 1)
+            pos += take
+        return {"x": np.concatenate([p[0] for p in pieces]),
+                "y": np.concatenate([p[1] for p in pieces]), "start": np.array(starts)}
+
+    def batch(self, step: int) -> dict[str, torch.Tensor]:
+        """{"x": (B, U, C, H, W), "y": (B, U, 1, H, W), "start": (B, U) bool} of ``step``."""
+        lanes = [self._lane_frames(l, self.offset(l) + step * self.unroll, self.unroll)
+                 for l in range(self.lanes)]
+        return {"x": torch.from_numpy(np.stack([d["x"] for d in lanes])),
+                "y": torch.from_numpy(np.stack([d["y"] for d in lanes])[:, :, None].astype(np.float32)),
+                "start": torch.from_numpy(np.stack([d["start"] for d in lanes]))}
+
+    def warmup(self) -> dict[str, torch.Tensor]:
+        """The frames before step 0 of every lane, as one batch padded at the front:
+        {"x": (B, W, C, H, W), "start": (B, W) bool} with W the largest offset. A lane
+        with a shorter warm-up is padded with copies of its first frame and starts
+        (``start``) where its sequence does, so its padding is forgotten."""
+        width = max(self.offset(l) for l in range(self.lanes))
+        xs, starts = [], []
+        for lane in range(self.lanes):
+            n = self.offset(lane)
+            seq = self.seqs[self._episode(lane, 0)]
+            x, _ = self.store.frames(seq, [0] * (width - n) + list(range(n)))
+            start = np.zeros(width, bool)
+            start[width - n if n else 0] = True
+            xs.append(x)
+            starts.append(start)
+        return {"x": torch.from_numpy(np.stack(xs)), "start": torch.from_numpy(np.stack(starts))}
 
 class IndexRange(Sampler):
     """Yields ``start, start+1, ..., stop-1``: sample indices of one training phase."""

@@ -4,17 +4,23 @@
   liquid (the task's target), then ``optim.full_steps`` on full images. The crop-phase
   weights are kept as ``crop.pt``.
 - ``lstm``: initialised from a crop-trained ``cnn`` (``optim.init_from``, or one trained
-  first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations on clips of
-  ``optim.unroll`` frames, fed the ground truth of the frame before each clip as its
-  first "previous prediction".
+  first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations as it is tested:
+  ``optim.batch`` lanes each play whole training sequences from frame 0
+  (:class:`train.data.SequenceStreams`), ``optim.unroll`` frames per iteration, the
+  LSTM state and the network's own previous prediction carried (detached) from one
+  iteration to the next and zeroed where a sequence starts. Gradients flow through
+  ``optim.unroll`` steps; the state spans whole sequences.
 
 The loss is binary cross-entropy on logits with ``pos_weight`` = (1 - p) / p (p: the
 training split's positive pixel rate) unless set. Checkpoints (``last.pt`` every
 ``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
-config, the split, the phase and the iteration, and resume exactly: sample ``i`` of a
-phase is a pure function of (seed, rank, i). TensorBoard logs go to ``OUT/tb``. When
-launched by ``torchrun`` (WORLD_SIZE > 1) the model is wrapped in
-DistributedDataParallel and only rank 0 writes.
+config, the split, the phase and the iteration (and the lstm's carried state), and
+resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i). With
+``optim.snapshot_every``, the full phase also keeps its weights every that many
+iterations as ``OUT/snapshots/full_<step>.pt``, for the curve of test AP over training.
+Frames are decoded once into the dataset's cache (:class:`train.data.FrameStore`).
+TensorBoard logs go to ``OUT/tb``. When launched by ``torchrun`` (WORLD_SIZE > 1) the
+model is wrapped in DistributedDataParallel and only rank 0 writes.
 """
 
 from __future__ import annotations
@@ -35,7 +41,16 @@ from pourgen import __version__
 from pourgen.errors import UserError
 from pourgen.records import write_json
 from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
-from train.data import ClipDataset, IndexRange, read_sequences, split_sequences, target_statistics, worker_init
+from train.data import (
+    ClipDataset,
+    FrameStore,
+    IndexRange,
+    SequenceStreams,
+    read_sequences,
+    split_sequences,
+    target_prior,
+    worker_init,
+)
 from train.models import MODELS, build_model
 
 log = logging.getLogger("train")
@@ -43,7 +58,8 @@ log = logging.getLogger("train")
 CHECKPOINT_FORMAT = 1
 # a resumed run may change only how long it trains
 RESUMABLE_CHANGES = ("optim.crop_steps", "optim.full_steps", "optim.log_every", "optim.init_from",
-                     "optim.checkpoint_every", "data.workers", "device", "threads")
+                     "optim.checkpoint_every", "optim.snapshot_every", "data.workers", "device",
+                     "threads")
 
 
 @dataclass(frozen=True)
@@ -116,25 +132,53 @@ def _save(path: Path, ckpt: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def _clip_len(name: str, cfg: TrainConfig, min_frames: int) -> int:
-    kind = MODELS[name].kind
-    if kind == "frame":
-        return 1
-    if kind == "window":
-        return cfg.model.frames
-    return min(cfg.optim.unroll, min_frames)
+Carry = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]  # ((h, c), previous prediction)
 
 
 def _loss(model: nn.Module, kind: str, batch: dict[str, torch.Tensor], criterion: nn.Module,
           device: torch.device) -> torch.Tensor:
+    """The loss of a cnn (frame) or mfcnn (window) clip batch."""
     x = batch["x"].to(device, non_blocking=True)  # (B, L, C, h, w)
     y = batch["y"].to(device, non_blocking=True)  # (B, L, 1, h, w)
     if kind == "frame":
         return criterion(model(x[:, -1]), y[:, -1])  # (B, 1, h, w)
-    if kind == "window":
-        return criterion(model(x), y[:, -1])  # last frame of the window
-    prev = batch["prev"].to(device, non_blocking=True)  # (B, 1, h, w): truth before the clip
-    return criterion(model(x, prev), y)  # (B, L, 1, h, w)
+    return criterion(model(x), y[:, -1])  # last frame of the window
+
+
+def recurrent_loss(model: nn.Module, batch: dict[str, torch.Tensor], carry: Carry | None,
+                   criterion: nn.Module, device: torch.device) -> tuple[torch.Tensor, Carry]:
+    """The loss of one chunk of every lane (:meth:`SequenceStreams.batch`), fed the state
+    and previous prediction ``carry`` left by the chunk before (None = zeros); returns
+    it with the carry for the next chunk, detached (gradients stop at chunk edges)."""
+    x = batch["x"].to(device, non_blocking=True)  # (B, U, C, h, w)
+    y = batch["y"].to(device, non_blocking=True)  # (B, U, 1, h, w)
+    start = batch["start"].to(device, non_blocking=True)  # (B, U) bool
+    state, prev = carry if carry is not None else (None, None)
+    logits, state, prev = model(x, prev, state, start=start, return_state=True)
+    return criterion(logits, y), ((state[0].detach(), state[1].detach()), prev.detach())
+
+
+@torch.no_grad()
+def warm_carry(model: nn.Module, streams: SequenceStreams, device: torch.device) -> Carry | None:
+    """The carry at step 0: every lane run over the frames before its offset."""
+    w = streams.warmup()
+    if w["x"].shape[1] == 0:
+        return None
+    _, state, prev = model(w["x"].to(device), start=w["start"].to(device), return_state=True)
+    return (state, prev)
+
+
+def _carry_to_cpu(carry: Carry | None) -> dict[str, torch.Tensor] | None:
+    if carry is None:
+        return None
+    (h, c), prev = carry
+    return {"h": h.cpu(), "c": c.cpu(), "prev": prev.cpu()}
+
+
+def _carry_from(stored: Mapping[str, torch.Tensor] | None, device: torch.device) -> Carry | None:
+    if stored is None:
+        return None
+    return ((stored["h"].to(device), stored["c"].to(device)), stored["prev"].to(device))
 
 
 def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> list[str]:
@@ -199,6 +243,9 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     size = tuple(cfg.data.size)
     kind = MODELS[name].kind
     out_dir.mkdir(parents=True, exist_ok=True)
+    store = FrameStore.for_dataset(dataset_dir, task, size, cfg.threads)
+    for s in train_seqs:  # decode (or map) every training frame once, before any worker forks
+        store.arrays(s)
     last = out_dir / "last.pt"
 
     init_from = ""
@@ -222,7 +269,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         pos_weight = float(ckpt["pos_weight"])
         positive_rate = float(ckpt["positive_rate"])
     else:
-        _, positive_rate = target_statistics(train_seqs, task, size, cfg.data.stat_frames, cfg.seed)
+        _, positive_rate = target_prior(store, train_seqs)  # over every training frame
         pos_weight = cfg.optim.pos_weight or min(
             cfg.optim.max_pos_weight, (1 - positive_rate) / max(positive_rate, 1e-6))
     criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
@@ -238,7 +285,6 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         writer = SummaryWriter(str(out_dir / "tb"))
         write_json(out_dir / "config.json", {"model": name, "task": task,
                                              "config": config_to_dict(cfg)})
-    min_frames = min(s.frames for s in train_seqs)
     base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task,
             "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir),
             "split": {"train": [s.render_id for s in train_seqs],
@@ -246,10 +292,14 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             "pos_weight": pos_weight, "positive_rate": positive_rate,
             "version": __version__, "torch": torch.__version__, "init_from": init_from or None}
 
-    def checkpoint(path: Path, phase: str, step: int, done: bool) -> None:
+    def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carry | None = None,
+                   optimizer: bool = True) -> None:
         if where.main:
-            _save(path, {**base, "state_dict": module.state_dict(), "optimizer": opt.state_dict(),
-                         "phase": phase, "step": step, "done": done})
+            path.parent.mkdir(parents=True, exist_ok=True)
+            _save(path, {**base, "state_dict": module.state_dict(),
+                         "optimizer": opt.state_dict() if optimizer else None,
+                         "phase": phase, "step": step, "done": done,
+                         "carry": _carry_to_cpu(carry)})
 
     phases = [("crop", cfg.optim.crop_steps, cfg.optim.crop_batch, tuple(cfg.data.crop_size)),
               ("full", cfg.optim.full_steps, cfg.optim.batch, None)]
@@ -264,16 +314,29 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                 continue
             if phase == ckpt["phase"]:
                 first = min(int(ckpt["step"]), steps)
-        clip = _clip_len(name, cfg, min_frames)
-        data = ClipDataset(train_seqs, task, size, clip, seed=cfg.seed + (phase == "full"),
-                           rank=where.rank, pad_start=(kind == "window"), crop=crop)
-        loader = DataLoader(data, batch_size=batch_size,
-                            sampler=IndexRange(first * batch_size, steps * batch_size),
-                            num_workers=cfg.data.workers, worker_init_fn=worker_init,
-                            pin_memory=where.device.type == "cuda")
         net.train()
-        for step, batch in enumerate(loader, start=first):
-            loss = _loss(net, kind, batch, criterion, where.device)
+        if kind == "recurrent":
+            streams = SequenceStreams(store, train_seqs, batch_size, cfg.optim.unroll,
+                                      seed=cfg.seed + 1, rank=where.rank)
+            resumed = ckpt is not None and ckpt["phase"] == phase and first > 0
+            carry = (_carry_from(ckpt.get("carry"), where.device) if resumed
+                     else warm_carry(net, streams, where.device))
+            batches = ((step, streams.batch(step)) for step in range(first, steps))
+        else:
+            carry = None
+            clip = 1 if kind == "frame" else cfg.model.frames
+            data = ClipDataset(store, train_seqs, clip, seed=cfg.seed + (phase == "full"),
+                               rank=where.rank, pad_start=(kind == "window"), crop=crop)
+            loader = DataLoader(data, batch_size=batch_size,
+                                sampler=IndexRange(first * batch_size, steps * batch_size),
+                                num_workers=cfg.data.workers, worker_init_fn=worker_init,
+                                pin_memory=where.device.type == "cuda")
+            batches = enumerate(loader, start=first)
+        for step, batch in batches:
+            if kind == "recurrent":
+                loss, carry = recurrent_loss(net, batch, carry, criterion, where.device)
+            else:
+                loss = _loss(net, kind, batch, criterion, where.device)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.optim.grad_clip > 0:
@@ -285,13 +348,17 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                 log.info("%s %s %s step %d/%d loss %.4f (%.0f s)", task, name, phase, done_steps,
                          steps, loss_value, time.time() - start)
             if done_steps % cfg.optim.checkpoint_every == 0 and done_steps < steps:
-                checkpoint(last, phase, done_steps, False)
-        checkpoint(last, phase, steps, True)
+                checkpoint(last, phase, done_steps, False, carry)
+            every = cfg.optim.snapshot_every
+            if phase == "full" and every and done_steps % every == 0 and done_steps < steps:
+                checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase, done_steps,
+                           False, optimizer=False)
+        checkpoint(last, phase, steps, True, carry)
         if phase == "crop":
             checkpoint(out_dir / "crop.pt", phase, steps, True)
     if writer is not None:
         writer.close()
-    checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True)
+    checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True, carry)
     if where.world > 1:
         dist.barrier()  # the others wait until rank 0 has written
         if where.owns_group:

@@ -11,8 +11,10 @@ per pixel (liquid or not).
 - ``lstm``: the CNN with its first 1x1 layer replaced by an LSTM built of 1x1
   convolutions (gates as in Greff et al. 2015, Fig. 1, with peepholes). Its recurrent
   input holds, besides the cell state and its own output, the network's previous
-  prediction (a probability map) through 3 convolution layers. The first step is fed
-  the ground truth in training and zeros in testing (the caller passes ``prev``).
+  prediction (a probability map) through 3 convolution layers. Every sequence starts
+  from a zero state and a zero previous prediction, in training as in testing (the
+  paper fed the ground truth at the first training step; a network trained so learns
+  to copy a truth it never gets at test).
 
 Pools use ``ceil_mode`` so the bottleneck covers the whole image for any size; the
 deconvolution upsamples by the trunk's stride and is cropped to the input size. For
@@ -255,13 +257,15 @@ class LSTMCNN(_FCNBase):
 
     def forward(self, x: torch.Tensor, prev: torch.Tensor | None = None,
                 state: tuple[torch.Tensor, torch.Tensor] | None = None,
-                return_state: bool = False):
-        """Unroll over T steps.
+                start: torch.Tensor | None = None, return_state: bool = False):
+        """Unroll over T steps, feeding each step the previous step's prediction.
 
-        x: (B, T, C, H, W); prev: (B, 1, H, W) the prediction fed at the first step
-        (ground truth in training, zeros at test; None = zeros); state: (h, c) carried
-        from an earlier call, each (B, fc, H/s, W/s). Returns logits (B, T, 1, H, W),
-        and with ``return_state`` also (state, last probability map) to continue.
+        x: (B, T, C, H, W); prev: (B, 1, H, W) the probability map fed at the first step
+        (None = zeros, as at the start of a sequence); state: (h, c) carried from an
+        earlier call, each (B, fc, H/s, W/s) (None = zeros); start: (B, T) bool, where
+        a new sequence begins: state and previous prediction are zeroed before that
+        step. Returns logits (B, T, 1, H, W), and with ``return_state`` also (state,
+        last probability map) to continue with.
         """
         b, t, c, hh, ww = x.shape
         feats = self.trunk(x.reshape(b * t, c, hh, ww))  # (B*T, F, h, w): frames independent
@@ -272,6 +276,9 @@ class LSTMCNN(_FCNBase):
             state = self.zero_state(feats[:, 0])
         logits = []
         for step in range(t):
+            if start is not None and bool(start[:, step].any()):
+                keep = (~start[:, step]).to(x.dtype).view(b, 1, 1, 1)
+                prev, state = prev * keep, (state[0] * keep, state[1] * keep)
             r = self.rec(prev)  # (B, R, h, w)
             state = self.cell(torch.cat([feats[:, step], r], dim=1), state)  # h, c: (B, fc, h, w)
             out = self.up(self.fc2(state[0]), (hh, ww))  # (B, 1, H, W)
@@ -282,15 +289,31 @@ class LSTMCNN(_FCNBase):
             return y, state, prev
         return y
 
-    def init_from(self, cnn_state: dict[str, torch.Tensor]) -> list[str]:
-        """Copy the trunk, second 1x1 layer and deconvolution of a trained ``cnn``.
+    def init_from(self, cnn_state: dict[str, torch.Tensor], open_bias: float = 2.0) -> list[str]:
+        """Start from a trained ``cnn``: its trunk, second 1x1 layer and deconvolution
+        copied, and its first 1x1 layer (trunk features -> ``fc`` channels, the layer the
+        LSTM replaces) as the LSTM's cell input from the trunk features.
 
-        The LSTM gates and the prediction branch keep their fresh initialisation.
-        Returns the names of the copied tensors.
+        The input and output gates start open (bias ``open_bias``), so at the first step
+        h = o * tanh(i * tanh(W x + b)) follows the cnn's ReLU(W x + b) where it is
+        positive: the initialised network starts out predicting what the cnn does. The
+        gates' other weights and the prediction branch keep their fresh initialisation.
+        Returns the names of the copied tensors (``fc1`` ones included).
         """
         own = self.state_dict()
         shared = ("trunk", "fc2", "up")
         copied = {k: v for k, v in cnn_state.items()
                   if k.split(".")[0] in shared and k in own and own[k].shape == v.shape}
         self.load_state_dict(copied, strict=False)
-        return sorted(copied)
+        names = sorted(copied)
+        w, bias = cnn_state.get("fc1.0.weight"), cnn_state.get("fc1.0.bias")
+        hid, feat = self.fc_channels, self.feat_channels
+        if w is not None and tuple(w.shape) == (hid, feat, 1, 1):
+            with torch.no_grad():
+                g = slice(2 * hid, 3 * hid)  # gate order: input, forget, cell input, output
+                self.cell.gates.weight[g, :feat].copy_(w)
+                self.cell.gates.bias[g].copy_(bias)
+                self.cell.gates.bias[:hid].fill_(open_bias)
+                self.cell.gates.bias[3 * hid :].fill_(open_bias)
+            names += ["fc1.0.weight", "fc1.0.bias"]
+        return names

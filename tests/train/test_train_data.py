@@ -3,9 +3,18 @@
 import imageio.v3 as iio
 import numpy as np
 import pytest
+import torch
 
 from pourgen.errors import UserError
-from train.data import ClipDataset, load_frame, read_sequences, split_sequences, target_statistics
+from train.data import (
+    ClipDataset,
+    FrameStore,
+    SequenceStreams,
+    load_frame,
+    read_sequences,
+    split_sequences,
+    target_prior,
+)
 
 
 def test_missing_dataset_is_a_user_error(tmp_path):
@@ -53,27 +62,68 @@ def test_tracking_frame_is_one_hot_and_amodal(synthetic_dataset):
     assert set(np.unique(xs)) <= {0.0, 1.0} and ys.shape == (24, 32)
 
 
-def test_clips_are_deterministic_and_carry_the_previous_truth(synthetic_dataset):
+def test_frame_store_decodes_once_and_matches_the_pngs(synthetic_dataset, tmp_path):
+    seqs = read_sequences(synthetic_dataset)[:3]
+    for task in ("detection", "tracking"):
+        store = FrameStore(task, (64, 48), tmp_path / task)
+        for s in seqs:
+            x, y = store.frames(s, range(s.frames))
+            want = [load_frame(s, k, task, (64, 48)) for k in range(s.frames)]
+            assert np.array_equal(x, np.stack([w[0] for w in want]))
+            assert np.array_equal(y, np.stack([w[1] for w in want]))
+        again = FrameStore(task, (64, 48), tmp_path / task)  # a later run maps the cache
+        assert isinstance(again.arrays(seqs[0])["target"], np.memmap)
+        assert np.array_equal(again.frames(seqs[0], [3, 1])[0], store.frames(seqs[0], [3, 1])[0])
+
+
+def test_clips_are_deterministic(synthetic_dataset, tmp_path):
     seqs = read_sequences(synthetic_dataset)
-    ds = ClipDataset(seqs, "tracking", (64, 48), clip_len=5, seed=1)
+    ds = ClipDataset(FrameStore("tracking", (64, 48), tmp_path), seqs, clip_len=5, seed=1)
     a, b = ds[7], ds[7]
     assert a["x"].shape == (5, 4, 48, 64) and a["y"].shape == (5, 1, 48, 64)
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert not np.array_equal(ds[8]["x"], a["x"])
 
 
-def test_crops_center_on_liquid(synthetic_dataset):
+def test_streams_play_whole_sequences_from_their_first_frame(synthetic_dataset, tmp_path):
+    """Every lane runs through whole sequences in order, frame 0 flagged as a start, the
+    frames before step 0 given to the warm-up: the lstm sees sequences as at test."""
+    seqs = read_sequences(synthetic_dataset)[:5]
+    store = FrameStore("tracking", (64, 48), tmp_path)
+    streams = SequenceStreams(store, seqs, lanes=3, unroll=7, seed=2)
+    warm = streams.warmup()
+    steps = [streams.batch(i) for i in range(12)]  # 84 frames per lane: 3+ sequences of 24
+    for lane in range(3):
+        n = streams.offset(lane)
+        assert n == 24 * lane // 3
+        x = torch.cat([warm["x"][lane, warm["x"].shape[1] - n:]] + [b["x"][lane] for b in steps])
+        y = torch.cat([b["y"][lane, :, 0] for b in steps])
+        start = torch.cat([warm["start"][lane, warm["x"].shape[1] - n:]] + [b["start"][lane] for b in steps])
+        if n:
+            assert bool(warm["start"][lane, warm["x"].shape[1] - n])
+        firsts = torch.nonzero(start).flatten().tolist()
+        assert firsts[:4] == [0, 24, 48, 72]  # one whole sequence after another
+        for f in firsts[:3]:
+            j = streams._at(lane, f)[0]
+            want_x, want_y = store.frames(seqs[j], range(24))
+            assert np.array_equal(x[f : f + 24].numpy(), want_x)
+            assert np.array_equal(y[max(f - n, 0) : f - n + 24].numpy(), want_y[max(n - f, 0):])
+    again = SequenceStreams(store, seqs, lanes=3, unroll=7, seed=2).batch(5)
+    assert all(torch.equal(again[k], steps[5][k]) for k in again)
+
+
+def test_crops_center_on_liquid(synthetic_dataset, tmp_path):
     seqs = [s for s in read_sequences(synthetic_dataset) if not s.negative]
-    ds = ClipDataset(seqs, "detection", (64, 48), clip_len=1, seed=0, crop=(24, 16))
+    ds = ClipDataset(FrameStore("detection", (64, 48), tmp_path), seqs, clip_len=1, seed=0, crop=(24, 16))
     for i in range(10):
         item = ds[i]
         assert item["x"].shape == (1, 3, 16, 24)
         assert item["y"][-1].sum() > 0
 
 
-def test_target_statistics(synthetic_dataset):
+def test_target_prior_is_over_every_frame(synthetic_dataset, tmp_path):
     seqs = read_sequences(synthetic_dataset)
-    prior, rate = target_statistics(seqs, "tracking", (64, 48), n_frames=10_000, seed=0)
+    prior, rate = target_prior(FrameStore("tracking", (64, 48), tmp_path), seqs)
     ys = [load_frame(s, k, "tracking", (64, 48))[1] for s in seqs for k in range(s.frames)]
     assert np.allclose(prior, np.mean(ys, axis=0), atol=1e-6)
     assert rate == pytest.approx(float(np.mean(ys)), abs=1e-6)

@@ -18,7 +18,7 @@ train(json.loads(sys.argv[3]), Path(sys.argv[1]), Path(sys.argv[2]), "cnn", "tra
 
 CONFIG = {
     "threads": 1,
-    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0, "stat_frames": 32},
+    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0},
     "model": {"conv_channels": [4, 8, 8], "fc_channels": 8},
     "optim": {"crop_steps": 2, "full_steps": 3, "crop_batch": 2, "batch": 2},
 }

@@ -2,18 +2,20 @@
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
 from pourgen.errors import UserError
 from train.config import load_train_config
-from train.evaluate import evaluate
-from train.loop import load_checkpoint, train
+from train.data import FrameStore, load_frame, read_sequences
+from train.evaluate import evaluate, predict_sequence
+from train.loop import load_checkpoint, model_from_checkpoint, train
+from train.models import LSTMCNN
 
 TINY = {
     "threads": 1,
-    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0, "stat_frames": 32,
-             "test_fraction": 0.25},
+    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0, "test_fraction": 0.25},
     "model": {"fc_channels": 8, "frames": 3, "rec_channels": [4, 4, 4]},
     "optim": {"crop_steps": 2, "full_steps": 4, "crop_batch": 2, "batch": 2, "unroll": 4,
               "checkpoint_every": 2, "log_every": 1},
@@ -28,6 +30,9 @@ def test_config_layers_and_errors(tmp_path):
     assert load_train_config(None, "tracking").data.size == (130, 100)  # the paper's sizes
     assert load_train_config(None, "detection").optim.unroll == 32
     assert load_train_config(None, "tracking").optim.unroll == 180
+    assert load_train_config(None, "tracking").data.split_by == "sim"  # no pour on both sides
+    for name in ("paper_detection", "paper_tracking"):
+        assert load_train_config(name, "tracking").data.split_by == "sim"
     with pytest.raises(UserError, match="unknown config key 'optim.learning_rate'"):
         load_train_config(TINY, "tracking", {"optim.learning_rate": 1})
     with pytest.raises(UserError, match="unknown task"):
@@ -79,6 +84,52 @@ def test_bad_inputs(synthetic_dataset, tmp_path):
         evaluate([tmp_path / "none.pt"], synthetic_dataset, tmp_path / "e", 1)
 
 
+def test_lstm_trains_on_its_own_carried_predictions(synthetic_dataset, tmp_path, monkeypatch):
+    """Each training chunk starts from the state and the (detached) probability map the
+    chunk before ended with, and a lane's state is zeroed exactly where a sequence
+    begins: the network is trained as it is tested, never fed the truth."""
+    calls = []
+    forward = LSTMCNN.forward
+
+    def spy(self, x, prev=None, state=None, start=None, return_state=False):
+        out = forward(self, x, prev, state, start=start, return_state=return_state)
+        if torch.is_grad_enabled():  # the training chunks (the warm-up runs without)
+            calls.append({"prev": prev, "state": state, "start": start, "out": out})
+        return out
+
+    monkeypatch.setattr(LSTMCNN, "forward", spy)
+    assert {s.frames for s in read_sequences(synthetic_dataset)} == {24}
+    train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking",
+          {"optim.full_steps": 8, "optim.unroll": 5}, False)
+    assert len(calls) == 8 and all(c["out"][0].shape[1] == 5 for c in calls)
+    for before, now in zip(calls, calls[1:]):
+        logits, (h, c), last = before["out"]
+        assert now["prev"] is not None and now["state"] is not None
+        assert torch.equal(now["prev"], torch.sigmoid(logits[:, -1]).detach())
+        assert not now["prev"].requires_grad and torch.equal(now["state"][0], h.detach())
+        assert torch.equal(now["state"][1], c.detach())
+    starts = torch.cat([c["start"] for c in calls], dim=1)  # (lanes, 40)
+    for lane in range(starts.shape[0]):
+        offset = 24 * lane // starts.shape[0]
+        want = [(offset + j) % 24 == 0 for j in range(starts.shape[1])]
+        assert starts[lane].tolist() == want
+
+
+def test_lstm_resumes_exactly(synthetic_dataset, tmp_path):
+    init = {"optim.init_from": str(tmp_path / "cnn" / "crop.pt"), "optim.checkpoint_every": 3}
+    train(TINY, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", {"optim.full_steps": 0}, False)
+    whole = train(TINY, synthetic_dataset, tmp_path / "whole", "lstm", "tracking",
+                  {**init, "optim.full_steps": 5}, False)
+    part = train(TINY, synthetic_dataset, tmp_path / "part", "lstm", "tracking",
+                 {**init, "optim.full_steps": 3}, False)
+    assert load_checkpoint(part)["carry"] is not None
+    (tmp_path / "part" / "final.pt").unlink()
+    resumed = train(TINY, synthetic_dataset, tmp_path / "part", "lstm", "tracking",
+                    {**init, "optim.full_steps": 5}, True)
+    a, b = _weights(whole), _weights(resumed)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
 def test_lstm_from_crop_cnn_and_evaluation_outputs(synthetic_dataset, tmp_path):
     cnn = train(TINY, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", {}, False)
     lstm = train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking", {}, False)
@@ -94,4 +145,35 @@ def test_lstm_from_crop_cnn_and_evaluation_outputs(synthetic_dataset, tmp_path):
     assert set(task["models"]["lstm"]) >= {"slack_0", "slack_1", "slack_2", "checkpoint"}
     rows = (out / "pr_tracking.csv").read_text().splitlines()
     assert rows[0] == "task,model,slack_px,threshold,precision,recall"
-    assert len(rows) == 1 + 3 * 3 * 50  # (cnn, lstm, prior) x 3 slacks x 50 thresholds
+    assert len(rows) == 1 + 4 * 3 * 50  # (cnn, lstm, prior, visible+prior) x 3 slacks x 50
+    assert not task["models"]["lstm"]["checkpoint"].startswith("/")  # no machine paths
+
+    # every frame of every test sequence is scored, and the memory frames are those
+    # without visible liquid, counted here from the PNGs
+    seqs = {s.render_id: s for s in read_sequences(synthetic_dataset)}
+    test = [seqs[i] for i in task["test_sequences"]]
+    frames = [load_frame(s, k, "tracking", (64, 48)) for s in test for k in range(s.frames)]
+    memory = [f for f in frames if not f[0][2].any()]
+    assert 0 < len(memory) < len(frames)
+    for name in ("cnn", "lstm", "prior", "visible+prior"):
+        got = task["models"].get(name) or task["baselines"][name]
+        assert got["frames"] == len(frames) == task["frames"]
+        assert got["positives"] == sum(int(f[1].sum()) for f in frames)
+        assert got["memory"]["frames"] == len(memory) == task["memory_frames"]
+        assert got["memory"]["positives"] == sum(int(f[1].sum()) for f in memory)
+    fraction = task["models"]["lstm"]["liquid_fraction"]
+    assert fraction["true"] == pytest.approx(np.mean([f[1].mean() for f in frames]), abs=1e-6)
+
+
+def test_evaluation_carries_the_lstm_state_through_a_sequence(synthetic_dataset, tmp_path):
+    """Scoring a sequence in chunks gives what one unroll over all of it gives."""
+    lstm = train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking", {}, False)
+    model = model_from_checkpoint(load_checkpoint(lstm))
+    seq = read_sequences(synthetic_dataset)[1]
+    store = FrameStore("tracking", (64, 48), tmp_path / "cache")
+    chunked = np.stack([p for _, p, _, _ in predict_sequence(model, seq, store, chunk=5)])
+    assert [k for k, *_ in predict_sequence(model, seq, store, chunk=7)] == list(range(seq.frames))
+    x, _ = store.frames(seq, range(seq.frames))
+    with torch.no_grad():
+        whole = torch.sigmoid(model(torch.from_numpy(x)[None]))[0, :, 0].numpy()
+    assert np.allclose(chunked, whole, atol=1e-5)

@@ -68,14 +68,67 @@ def test_lstm_state_carries_over_chunks():
     assert torch.allclose(whole, torch.cat([first, second], dim=1), atol=1e-6)
 
 
+def _small_lstm(seed=1):
+    """A small lstm whose weights are scaled up, so that its feedback is strong."""
+    torch.manual_seed(seed)
+    model = build_model("lstm", "tracking", conv_channels=(4, 8, 8), fc_channels=8,
+                        rec_channels=(4, 4, 4)).eval()
+    with torch.no_grad():
+        for p in model.parameters():
+            p.mul_(3.0)
+    return model
+
+
+def test_lstm_reads_the_previous_prediction():
+    """The prediction fed back changes what the network says (the feedback is wired)."""
+    model = _small_lstm()
+    x = torch.rand(2, 1, 4, 25, 33)
+    with torch.no_grad():
+        blank = model(x, torch.zeros(2, 1, 25, 33))
+        full = model(x, torch.ones(2, 1, 25, 33))
+    assert (blank - full).abs().max() > 1e-2
+
+
+def test_lstm_feeds_each_step_its_own_last_prediction():
+    """Step 2 of one unroll is step 1's state and probability map fed in by hand."""
+    model = _small_lstm()
+    x = torch.rand(2, 2, 4, 25, 33)
+    with torch.no_grad():
+        both = model(x)
+        first, state, prev = model(x[:, :1], return_state=True)
+        assert torch.allclose(prev, torch.sigmoid(first[:, -1]))
+        second = model(x[:, 1:], torch.sigmoid(first[:, -1]), state)
+        cut = model(x[:, 1:], torch.zeros_like(prev), state)
+    assert torch.allclose(both[:, 1], second[:, 0], atol=1e-6)
+    assert (both[:, 1] - cut[:, 0]).abs().max() > 1e-2
+
+
+def test_lstm_start_flag_begins_a_fresh_sequence():
+    model = _small_lstm()
+    x = torch.rand(2, 3, 4, 25, 33)
+    start = torch.tensor([[False, True, False], [False, False, False]])
+    with torch.no_grad():
+        out = model(x, start=start)
+        fresh = model(x[:1, 1:])  # lane 0 from its step 1, zero state and prediction
+        whole = model(x[1:])
+    assert torch.allclose(out[:1, 1:], fresh, atol=1e-6)
+    assert torch.allclose(out[1:], whole, atol=1e-6)
+
+
 def test_lstm_initialised_from_cnn():
     cnn = build_model("cnn", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
     lstm = build_model("lstm", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
     copied = lstm.init_from(cnn.state_dict())
     assert any(k.startswith("trunk.") for k in copied) and "up.deconv.weight" in copied
-    assert not any(k.startswith("cell.") or k.startswith("rec.") for k in copied)
+    assert "fc1.0.weight" in copied and not any(k.startswith("rec.") for k in copied)
+    own = lstm.state_dict()
     for k in copied:
-        assert torch.equal(lstm.state_dict()[k], cnn.state_dict()[k])
+        if not k.startswith("fc1."):
+            assert torch.equal(own[k], cnn.state_dict()[k])
+    # the cnn's first 1x1 layer is the LSTM's cell input from the trunk features
+    g = own["cell.gates.weight"][16:24, :8]
+    assert torch.equal(g, cnn.state_dict()["fc1.0.weight"])
+    assert torch.equal(own["cell.gates.bias"][16:24], cnn.state_dict()["fc1.0.bias"])
 
 
 def test_bad_names_are_user_errors():
