@@ -1,10 +1,15 @@
 """A short CPU training run learns: on held-out synthetic sequences the networks beat
-the trivial baselines (always background; the per-pixel prior of the training split)."""
+the trivial baselines (always background; the per-pixel prior of the training split),
+and the lstm, trained as it is tested, beats the prior on the memory frames too."""
 
+import numpy as np
 import pytest
+import torch
 
+from train.data import FrameStore, read_sequences
 from train.evaluate import evaluate
-from train.loop import train
+from train.loop import load_checkpoint, train
+from train.models import build_model
 
 CONFIG = {
     "threads": 1,
@@ -13,18 +18,38 @@ CONFIG = {
     "optim": {"lr": 2e-3, "crop_steps": 40, "full_steps": 120, "crop_batch": 8, "batch": 4,
               "unroll": 12},
 }
+NET = {"conv_channels": (16, 32, 32), "fc_channels": 32}
+
+
+def _first_frame_agreement(crop_ckpt, dataset):
+    """Correlation of the crop-trained cnn's probabilities with those of an lstm
+    initialised from it, at the first frame (zero state), on real frames."""
+    state = load_checkpoint(crop_ckpt)["state_dict"]
+    cnn = build_model("cnn", "tracking", **NET)
+    cnn.load_state_dict(state)
+    lstm = build_model("lstm", "tracking", rec_channels=(8, 16, 16), **NET)
+    lstm.init_from(state)
+    store = FrameStore.for_dataset(dataset, "tracking", (64, 48))
+    x = torch.from_numpy(np.stack([store.frames(s, [12])[0][0] for s in read_sequences(dataset)]))
+    with torch.no_grad():
+        a = torch.sigmoid(cnn.eval()(x)).flatten()
+        b = torch.sigmoid(lstm.eval()(x[:, None])[:, 0]).flatten()
+    return float(torch.corrcoef(torch.stack([a, b]))[0, 1])
 
 
 @pytest.mark.slow
 def test_tracking_networks_beat_trivial_baselines(synthetic_dataset, tmp_path):
     cnn = train(CONFIG, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", {}, False)
+    assert _first_frame_agreement(tmp_path / "cnn" / "crop.pt", synthetic_dataset) > 0.9
     lstm = train(CONFIG, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking",
                  {"optim.init_from": str(tmp_path / "cnn" / "crop.pt"),
                   "optim.full_steps": 80}, False)
     task = evaluate([cnn, lstm], synthetic_dataset, tmp_path / "eval", slack_max=1)["tasks"]["tracking"]
-    prior = task["baselines"]["prior"]["slack_0"]
+    prior = task["baselines"]["prior"]
     for name in ("cnn", "lstm"):
         got = task["models"][name]["slack_0"]
         assert got["best_f1"] > 0.0  # always-background: F1 0
-        assert got["ap"] > prior["ap"] + 0.05, (name, got, prior)
-        assert got["best_f1"] > prior["best_f1"] + 0.05, (name, got, prior)
+        assert got["ap"] > prior["slack_0"]["ap"] + 0.05, (name, got, prior)
+        assert got["best_f1"] > prior["slack_0"]["best_f1"] + 0.05, (name, got, prior)
+    memory = task["models"]["lstm"]["memory"]["slack_0"]["ap"]
+    assert memory > prior["memory"]["slack_0"]["ap"] + 0.02, (memory, prior["memory"])
