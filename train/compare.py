@@ -15,7 +15,7 @@ are copied there as ``pr_detection.png``, ``pr_tracking.png``, ``qualitative.png
 the split of held-out simulations, the sampling and the initial weights, so every
 network of one seed is scored on the same pours), scores the weight snapshots each run
 kept (``optim.snapshot_every``) for the curve of test AP over iterations
-(``OUT/seed<k>/curve/<step>/metrics.json``), and writes ``OUT/summary.json``: per task
+(``OUT/seed<k>/curve/<task>_<step>/metrics.json``), and writes ``OUT/summary.json``: per task
 and network (and baseline) the mean, spread and per-seed values of AP at every slack,
 of AP on the memory frames (tracking), of the predicted / true liquid fraction, the
 paired differences between networks, and the curve. As a command:
@@ -40,6 +40,7 @@ from pourgen.records import read_json, write_json
 from train.evaluate import evaluate
 from train.loop import train
 from train.models import MODELS, TASKS
+from train.plots import plot_curves
 
 log = logging.getLogger("train")
 
@@ -66,10 +67,11 @@ def run_comparison(dataset_dir: Path, out_dir: Path, config: Path | str | Mappin
     (with the wall time of each run under ``"wall_time_s"``)."""
     _check_names(tasks, models)
     out_dir = Path(out_dir)
-    checkpoints, wall = [], {}
+    metrics: dict[str, Any] = {"slack_max": slack_max, "tasks": {}, "wall_time_s": {}}
     # the lstm starts from the crop-trained cnn: train the cnn first when both are asked
     ordered = sorted(models, key=lambda m: (m == "lstm", list(MODELS).index(m)))
-    for task in tasks:
+    for task in tasks:  # each task scored as soon as it is trained: a cut-off run keeps it
+        checkpoints = []
         for name in ordered:
             extra = dict(overrides or {})
             cnn_crop = out_dir / task / "cnn" / "crop.pt"
@@ -77,10 +79,16 @@ def run_comparison(dataset_dir: Path, out_dir: Path, config: Path | str | Mappin
                 extra["optim.init_from"] = str(cnn_crop)
             start = time.time()
             checkpoints.append(train(config, dataset_dir, out_dir / task / name, name, task, extra, resume=True))
-            wall[f"{task}/{name}"] = round(time.time() - start, 1)
-            log.info("%s %s trained in %.0f s", task, name, wall[f"{task}/{name}"])
-    metrics = evaluate(checkpoints, dataset_dir, out_dir / "eval", slack_max=slack_max)
-    metrics["wall_time_s"] = wall
+            metrics["wall_time_s"][f"{task}/{name}"] = round(time.time() - start, 1)
+            log.info("%s %s trained in %.0f s", task, name, time.time() - start)
+        done = out_dir / "eval" / f"metrics_{task}.json"
+        if done.is_file():
+            metrics["tasks"][task] = read_json(done)
+        else:
+            got = evaluate(checkpoints, dataset_dir, out_dir / "eval", slack_max=slack_max)
+            metrics["bins"] = got["bins"]
+            metrics["tasks"][task] = got["tasks"][task]
+            write_json(done, metrics["tasks"][task])
     write_json(out_dir / "eval" / "metrics.json", metrics)
     if docs_dir is not None:
         Path(docs_dir).mkdir(parents=True, exist_ok=True)
@@ -140,14 +148,16 @@ def _scores(entry: Mapping[str, Any]) -> dict[str, float | None]:
     return out
 
 
-def summarise(per_seed: dict[int, dict[str, Any]], curves: dict[int, dict[str, Any]]) -> dict[str, Any]:
-    """Mean, spread and per-seed values over seeds; paired differences between networks."""
-    seeds = sorted(per_seed)
-    summary: dict[str, Any] = {"seeds": seeds, "tasks": {}}
-    for task in sorted(per_seed[seeds[0]]["tasks"]):
+def summarise(per_task: dict[str, dict[int, dict[str, Any]]], curves: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """Mean, spread and per-seed values over seeds; paired differences between networks.
+    ``per_task``: {task: {seed: that task's metrics}} (:func:`train.evaluate.evaluate`)."""
+    summary: dict[str, Any] = {"seeds": sorted({s for by_seed in per_task.values() for s in by_seed}),
+                               "tasks": {}}
+    for task in sorted(per_task):
+        seeds = sorted(per_task[task])
         rows: dict[str, dict[str, list]] = {}
         for seed in seeds:
-            t = per_seed[seed]["tasks"][task]
+            t = per_task[task][seed]
             entries = {**t["models"], **{k: v for k, v in t["baselines"].items() if "slack_0" in v}}
             for name, entry in entries.items():
                 for key, value in _scores(entry).items():
@@ -156,12 +166,14 @@ def summarise(per_seed: dict[int, dict[str, Any]], curves: dict[int, dict[str, A
         pairs = {}
         names = [n for n in reversed(list(MODELS)) if n in rows] + [n for n in rows if n not in MODELS]
         for i, a in enumerate(names):
+            if a not in MODELS:
+                break  # baselines only against the networks
             for b in names[i + 1:]:
                 for key in ("ap_slack_0", "memory_ap_slack_0"):
                     if key in rows[a] and key in rows[b]:
                         d = [None if x is None or y is None else x - y for x, y in zip(rows[a][key], rows[b][key])]
                         pairs[f"{a} - {b} {key}"] = _stats(d)
-        test = {str(s): per_seed[s]["tasks"][task]["test_sequences"] for s in seeds}
+        test = {str(s): per_task[task][s]["test_sequences"] for s in seeds}
         curve = {}
         for name in MODELS:
             steps = sorted({st for s in seeds for st in curves.get(s, {}).get(task, {}).get(name, {})})
@@ -170,8 +182,9 @@ def summarise(per_seed: dict[int, dict[str, Any]], curves: dict[int, dict[str, A
                                          for key in ("ap", "memory_ap")
                                          if any(key in curves[s][task][name].get(st, {}) for s in seeds)}
                                for st in steps}
-        summary["tasks"][task] = {"scores": out, "paired": pairs, "curve": curve, "test_sequences": test,
-                                  "frames": [per_seed[s]["tasks"][task]["frames"] for s in seeds]}
+        summary["tasks"][task] = {"seeds": seeds, "scores": out, "paired": pairs, "curve": curve,
+                                  "test_sequences": test,
+                                  "frames": [per_task[task][s]["frames"] for s in seeds]}
     return summary
 
 
@@ -183,24 +196,63 @@ def run_seeds(dataset_dir: Path, out_dir: Path, config: Path | str | Mapping[str
     ``OUT/summary.json`` over the seeds whose comparison is complete."""
     _check_names(tasks, models)
     out_dir = Path(out_dir)
-    per_seed, curves = {}, {}
     for seed in seeds:
-        seed_dir = out_dir / f"seed{seed}"
-        done = seed_dir / "eval" / "metrics.json"
-        if done.is_file():
-            per_seed[seed] = read_json(done)
-        else:
-            per_seed[seed] = run_comparison(dataset_dir, seed_dir, config, {**dict(overrides or {}), "seed": seed},
-                                            tasks, models, slack_max)
-        curves[seed] = score_snapshots(dataset_dir, seed_dir, tasks, models)
-    complete = sorted(int(p.parent.parent.name[4:]) for p in out_dir.glob("seed*/eval/metrics.json"))
-    for seed in complete:
-        if seed not in per_seed:
-            per_seed[seed] = read_json(out_dir / f"seed{seed}" / "eval" / "metrics.json")
-            curves[seed] = score_snapshots(dataset_dir, out_dir / f"seed{seed}", tasks, models)
-    summary = summarise(per_seed, curves)
+        if not (out_dir / f"seed{seed}" / "eval" / "metrics.json").is_file():
+            run_comparison(dataset_dir, out_dir / f"seed{seed}", config, {**dict(overrides or {}), "seed": seed},
+                           tasks, models, slack_max)
+    return summarise_folder(dataset_dir, out_dir, tasks, models)
+
+
+def summarise_folder(dataset_dir: Path, out_dir: Path, tasks: tuple[str, ...] = ("detection", "tracking"),
+                     models: tuple[str, ...] = ("cnn", "mfcnn", "lstm")) -> dict[str, Any]:
+    """``OUT/summary.json`` (and ``summary.md``, ``ap_curve.png``) over every seed folder
+    under ``out_dir`` whose task is scored, its snapshots scored for the curve."""
+    per_task: dict[str, dict[int, dict[str, Any]]] = {}
+    curves: dict[int, dict[str, Any]] = {}
+    for seed_dir in sorted(Path(out_dir).glob("seed*")):
+        seed = int(seed_dir.name[4:])
+        done = [t for t in tasks if (seed_dir / "eval" / f"metrics_{t}.json").is_file()]
+        for task in done:
+            per_task.setdefault(task, {})[seed] = read_json(seed_dir / "eval" / f"metrics_{task}.json")
+        curves[seed] = score_snapshots(dataset_dir, seed_dir, tuple(done), models)
+    if not per_task:
+        raise UserError(f"no scored comparison under {out_dir}")
+    summary = summarise(per_task, curves)
     write_json(out_dir / "summary.json", summary)
+    (out_dir / "summary.md").write_text(markdown(summary))
+    if any(t["curve"] for t in summary["tasks"].values()):
+        plot_curves({task: t["curve"] for task, t in summary["tasks"].items()}, out_dir / "ap_curve.png",
+                    f"test AP over training, mean and range over seeds {', '.join(map(str, summary['seeds']))}")
     return summary
+
+
+def _cell(stats: Mapping[str, Any] | None) -> str:
+    if not stats or stats.get("mean") is None or np.isnan(stats["mean"]):
+        return "-"
+    spread = f" ± {stats['std']:.3f}" if stats.get("std") is not None else ""
+    return f"{stats['mean']:.3f}{spread}"
+
+
+def markdown(summary: Mapping[str, Any]) -> str:
+    """The summary as Markdown tables: mean ± standard deviation over seeds."""
+    lines = [f"Seeds: {', '.join(map(str, summary['seeds']))} (mean ± standard deviation over seeds).", ""]
+    for task, t in summary["tasks"].items():
+        keys = [f"ap_slack_{k}" for k in SUMMARY_SLACKS]
+        heads = [f"AP slack {k}" for k in SUMMARY_SLACKS]
+        if task == "tracking":
+            keys += [f"memory_ap_slack_{k}" for k in SUMMARY_SLACKS]
+            heads += [f"memory AP slack {k}" for k in SUMMARY_SLACKS]
+        keys.append("fraction_ratio")
+        heads.append("predicted / true liquid")
+        lines += [f"**{task}**", "", "| | " + " | ".join(heads) + " |", "|---" * (len(heads) + 1) + "|"]
+        for name, scores in t["scores"].items():
+            lines.append(f"| {name} | " + " | ".join(_cell(scores.get(k)) for k in keys) + " |")
+        lines += ["", "| paired difference (per seed) | mean ± sd | min | max |", "|---|---|---|---|"]
+        for pair, stats in t["paired"].items():
+            if stats["mean"] is not None and not np.isnan(stats["mean"]):
+                lines.append(f"| {pair} | {_cell(stats)} | {stats['min']:.3f} | {stats['max']:.3f} |")
+        lines.append("")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:

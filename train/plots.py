@@ -86,3 +86,37 @@ def tracking_image(x: np.ndarray) -> np.ndarray:
     visible liquid blue, background black (as in the paper's label images)."""
     rgb = np.stack([x[0], x[1], x[2]], axis=-1)
     return (rgb * 255).astype(np.uint8)
+
+
+def plot_curves(curves: dict[str, dict[str, dict[str, dict[str, dict]]]], path: Path, title: str) -> Path:
+    """Test AP (slack 0) over full-image iterations, one panel per task: per network the
+    mean over seeds and the band from the lowest to the highest seed; for tracking also
+    the AP on memory frames (dashed). ``curves``: {task: {model: {step: {"ap": stats,
+    "memory_ap": stats}}}} with stats {"mean", "min", "max"} as in ``summary.json``."""
+    tasks = list(curves)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.4 * len(tasks), 3.4), squeeze=False)
+    colors = {"cnn": "tab:blue", "mfcnn": "tab:orange", "lstm": "tab:green"}
+    for ax, task in zip(axes[0], tasks, strict=True):
+        for name, points in curves[task].items():
+            steps = sorted(points, key=int)
+            x = np.array([int(s) for s in steps])
+            for key, style in (("ap", "-"), ("memory_ap", "--")):
+                if not all(key in points[s] for s in steps):
+                    continue
+                mean = np.array([points[s][key]["mean"] for s in steps])
+                lo = np.array([points[s][key]["min"] for s in steps])
+                hi = np.array([points[s][key]["max"] for s in steps])
+                label = TITLES.get(name, name) + (" (memory frames)" if key == "memory_ap" else "")
+                ax.plot(x, mean, style, color=colors.get(name), marker="o", ms=3, label=label)
+                ax.fill_between(x, lo, hi, color=colors.get(name), alpha=0.15 if key == "ap" else 0.08)
+        ax.set_title(task, fontsize=10)
+        ax.set_xlabel("full-image iterations")
+        ax.set_ylabel("test AP, slack 0")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

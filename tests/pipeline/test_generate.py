@@ -219,7 +219,7 @@ threads = 1
 size = [64, 48]
 crop_size = [32, 32]
 workers = 0
-stat_frames = 8
+split_by = "render"  # one simulation, rendered 3 times
 test_fraction = 0.34
 [model]
 fc_channels = 8
