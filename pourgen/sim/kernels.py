@@ -25,7 +25,7 @@ _C = L.C
 _W = L.W
 _OPP = L.OPP
 
-# field arguments: (2, X, Y, Z) x 19 float32 distributions (two buffers), (X, Y, Z) u8
+# field arguments: (X, Y, Z) x 19 float32 distributions (one buffer), (X, Y, Z) u8
 # flags, (X, Y, Z) float32 scalars, (X, Y, Z) x 3 float32 wall velocity, (1,) int32
 F19 = U8 = F32 = V3 = I32 = ti.template()
 
@@ -134,61 +134,106 @@ def interior(flag: ti.template()):
 
 
 @ti.func
+def gas_density(i, j, k):
+    """Gas density the atmospheric reconstruction imposes at interface cell (i, j, k):
+    the atmosphere's (1, the reference density). The one place a pressure jump across
+    the surface (surface tension: rho_A = 1 + 3 sigma kappa) enters the free-surface
+    boundary condition."""
+    return 1.0
+
+
+@ti.func
+def eddy_tau(fin, rho, u, fz, tau0, les_c):
+    """Relaxation time with the Smagorinsky eddy viscosity (Hou et al. 1996):
+    tau = (tau0 + sqrt(tau0^2 + 18 C_s^2 sqrt(2 Pi:Pi) / rho)) / 2, ``les_c`` = 18 C_s^2.
+
+    Pi is the non-equilibrium momentum flux of the pre-collision distributions ``fin``
+    (19,) with the Guo force correction: under a force density F (here (0, 0, fz)) the
+    second moment sum_q c c fin - rho/3 I - rho u u carries -(F u + u F) / 2 besides the
+    strain rate (Krueger et al. 2017, eq. 6.29), which a uniformly accelerating liquid
+    (no strain at all) would otherwise turn into eddy viscosity. The moment form needs
+    no equilibrium: sum_q c c feq = rho/3 I + rho u u exactly on D3Q19.
+    """
+    sxx = 0.0
+    syy = 0.0
+    szz = 0.0
+    sxy = 0.0
+    sxz = 0.0
+    syz = 0.0
+    for q in ti.static(range(1, 19)):
+        cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
+        if ti.static(cx != 0):
+            sxx += fin[q]
+        if ti.static(cy != 0):
+            syy += fin[q]
+        if ti.static(cz != 0):
+            szz += fin[q]
+        if ti.static(cx * cy == 1):
+            sxy += fin[q]
+        if ti.static(cx * cy == -1):
+            sxy -= fin[q]
+        if ti.static(cx * cz == 1):
+            sxz += fin[q]
+        if ti.static(cx * cz == -1):
+            sxz -= fin[q]
+        if ti.static(cy * cz == 1):
+            syz += fin[q]
+        if ti.static(cy * cz == -1):
+            syz -= fin[q]
+    r3 = rho * (1.0 / 3.0)
+    pxx = sxx - r3 - rho * u[0] * u[0]
+    pyy = syy - r3 - rho * u[1] * u[1]
+    pzz = szz - r3 - rho * u[2] * u[2] + fz * u[2]
+    pxy = sxy - rho * u[0] * u[1]
+    pxz = sxz - rho * u[0] * u[2] + 0.5 * fz * u[0]
+    pyz = syz - rho * u[1] * u[2] + 0.5 * fz * u[1]
+    qn = ti.sqrt(2.0 * (pxx * pxx + pyy * pyy + pzz * pzz
+                        + 2.0 * (pxy * pxy + pxz * pxz + pyz * pyz)))
+    return 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn / rho))
+
+
+@ti.func
 def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
     """TRT collision (magic parameter 1/4, which stabilises tau -> 1/2 and puts
     bounce-back walls halfway for Poiseuille flow to second order), Smagorinsky eddy
-    viscosity, Guo gravity.
+    viscosity (:func:`eddy_tau`), Guo gravity; returns the (19,) post-collision values.
 
-    ``les_c`` is 18 C_s^2; tau = (tau0 + sqrt(tau0^2 + 18 C_s^2 |Pi_neq| sqrt2 / rho)) / 2
-    from the non-equilibrium momentum flux Pi_neq (Hou et al. 1996).
+    Written per reverse pair (q, opp q): the symmetric and antisymmetric parts of the
+    equilibrium, w rho (1 - 1.5 u.u + 4.5 (c.u)^2) and w rho 3 c.u, and of Guo's source
+    for F = (0, 0, -rho g), w (9 (c.u)(c.F) - 3 u.F) and w 3 c.F, with the terms of the
+    zero velocity components left out at compile time.
     """
-    fe = feq(rho, u)
+    fz = -rho * g
     tau = tau0
     if ti.static(les):
-        pxx = 0.0
-        pyy = 0.0
-        pzz = 0.0
-        pxy = 0.0
-        pxz = 0.0
-        pyz = 0.0
-        for q in ti.static(range(1, 19)):
-            d = fin[q] - fe[q]
-            cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
-            if ti.static(cx != 0):
-                pxx += d
-            if ti.static(cy != 0):
-                pyy += d
-            if ti.static(cz != 0):
-                pzz += d
-            if ti.static(cx * cy != 0):
-                pxy += float(cx * cy) * d
-            if ti.static(cx * cz != 0):
-                pxz += float(cx * cz) * d
-            if ti.static(cy * cz != 0):
-                pyz += float(cy * cz) * d
-        qn = ti.sqrt(2.0 * (pxx * pxx + pyy * pyy + pzz * pzz
-                            + 2.0 * (pxy * pxy + pxz * pxz + pyz * pyz)))
-        tau = 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn / rho))
+        tau = eddy_tau(fin, rho, u, fz, tau0, les_c)
     w_p = 1.0 / tau
     # magic parameter (1/w_p - 1/2)(1/w_m - 1/2) = 1/4  <=>  w_m = 2 - w_p
     w_m = 2.0 - w_p
-    # Guo source for the force density F = (0, 0, -rho g), split into the symmetric and
-    # antisymmetric parts that relax with w_p and w_m
-    fz = -rho * g
-    uf = u[2] * fz
+    a_p = 1.0 - 0.5 * w_p
+    a_m = 1.0 - 0.5 * w_m
+    base = 1.0 - 1.5 * u.dot(u)
+    uf3 = 3.0 * u[2] * fz
     out = ti.Vector.zero(ti.f32, 19)
-    out[0] = fin[0] - w_p * (fin[0] - fe[0]) + (1.0 - 0.5 * w_p) * _W[0] * (-3.0 * uf)
+    out[0] = fin[0] + w_p * (_W[0] * rho * base - fin[0]) - a_p * _W[0] * uf3
     for q in ti.static(range(1, 19, 2)):
         p = ti.static(_OPP[q])
         cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
-        cu = cx * u[0] + cy * u[1] + cz * u[2]
-        cf = cz * fz
-        s_plus = _W[q] * (9.0 * cu * cf - 3.0 * uf)
-        s_minus = _W[q] * 3.0 * cf
-        sym = -w_p * (0.5 * (fin[q] + fin[p]) - 0.5 * (fe[q] + fe[p])) \
-            + (1.0 - 0.5 * w_p) * s_plus
-        anti = -w_m * (0.5 * (fin[q] - fin[p]) - 0.5 * (fe[q] - fe[p])) \
-            + (1.0 - 0.5 * w_m) * s_minus
+        cu = 0.0
+        if ti.static(cx != 0):
+            cu += cx * u[0]
+        if ti.static(cy != 0):
+            cu += cy * u[1]
+        if ti.static(cz != 0):
+            cu += cz * u[2]
+        wr = _W[q] * rho
+        s_plus = -_W[q] * uf3
+        s_minus = 0.0
+        if ti.static(cz != 0):
+            s_plus += _W[q] * 9.0 * cz * cu * fz
+            s_minus = _W[q] * 3.0 * cz * fz
+        sym = w_p * (wr * (base + 4.5 * cu * cu) - 0.5 * (fin[q] + fin[p])) + a_p * s_plus
+        anti = w_m * (wr * 3.0 * cu - 0.5 * (fin[q] - fin[p])) + a_m * s_minus
         out[q] = fin[q] + sym + anti
         out[p] = fin[p] + sym - anti
     return out
@@ -196,20 +241,21 @@ def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
 
 @ti.kernel
 def init_equilibrium(f: F19, rho: F32):
-    """Both buffers at rest with the given density."""
-    for b, i, j, k in ti.ndrange(f.shape[0], f.shape[1], f.shape[2], f.shape[3]):
-        f[b, i, j, k] = feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0]))
+    """Distributions at rest with the given density."""
+    for i, j, k in f:
+        f[i, j, k] = feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0]))
 
 
 @ti.func
-def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.template(), bulk: ti.template(),
-                         mass: ti.template(), massex: ti.template(), phi: ti.template(),
-                         rho_out: ti.template(), wall_u: ti.template(), bad: ti.template(), tau0, les_c, g,
-                         les: ti.template(), free_surface: ti.template(), periodic: ti.template()):
+def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), flag: ti.template(),
+                         bulk: ti.template(), mass: ti.template(), massex: ti.template(),
+                         phi: ti.template(), rho_out: ti.template(), wall_u: ti.template(),
+                         bad: ti.template(), step, tau0, les_c, g, les: ti.template(),
+                         free_surface: ti.template(), periodic: ti.template()):
     """One cell of :func:`stream_collide`."""
     fl = flag[i, j, k]
     if fl & (L.FLUID | L.INTERFACE):
-        fo = f[src, i, j, k]  # own post-collision values of the last step
+        fo = fsrc[i, j, k]  # own post-collision values of the last step
         fin = ti.Vector.zero(ti.f32, 19)
         fin[0] = fo[0]
         gas_mask = 0
@@ -224,15 +270,22 @@ def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.templa
             for q in ti.static(range(1, 19)):
                 p = ti.static(_OPP[q])
                 a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
-                v = f[src, a, b, c][q]
+                v = fsrc[a, b, c][q]
                 fin[q] = v
                 if ti.static(free_surface):
                     dm += v - fo[p]
         else:
-            phi_self = phi[i, j, k]
+            phi_self = 0.0
             gas_possible = False  # only interface cells border gas
             if ti.static(free_surface):
                 gas_possible = is_interface
+                if is_interface:
+                    phi_self = phi[i, j, k]
+            # the wall density of the moving-wall bounce-back: this cell's, from the
+            # last step (collision conserves it)
+            rho_w = 0.0
+            for q in ti.static(range(19)):
+                rho_w += fo[q]
             all_fluid = fl == L.FLUID
             for q in ti.static(range(1, 19)):
                 p = ti.static(_OPP[q])
@@ -241,14 +294,15 @@ def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.templa
                 if fs != L.FLUID:
                     all_fluid = False
                 if fs & L.SOLID:
-                    # bounce-back from a wall moving with wall_u (Ladd)
+                    # bounce-back from a wall moving with wall_u (Ladd 1994):
+                    # f_q = f_opp + 2 w_q rho_w (c_q . u_w) / c_s^2
                     uw = wall_u[a, b, c]
                     cuw = _C[q][0] * uw[0] + _C[q][1] * uw[1] + _C[q][2] * uw[2]
-                    fin[q] = fo[p] + 6.0 * _W[q] * cuw
+                    fin[q] = fo[p] + 6.0 * _W[q] * rho_w * cuw
                 elif gas_possible and (fs & L.GAS) != 0:
                     gas_mask |= ti.static(1 << q)
                 else:
-                    v = f[src, a, b, c][q]
+                    v = fsrc[a, b, c][q]
                     fin[q] = v
                     if ti.static(free_surface):
                         has_liquid = True
@@ -262,17 +316,17 @@ def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.templa
             bulk[i, j, k] = ti.u8(1) if all_fluid else ti.u8(0)
         if ti.static(free_surface):
             if gas_mask != 0:
-                # gas side: reconstruct from the atmospheric density rho_A = 1
+                # gas side: reconstruct from the gas density (Koerner et al. 2005)
                 _, u_o = fluid_velocity(fo, g)
-                fa = feq(1.0, u_o)
+                fa = feq(gas_density(i, j, k), u_o)
                 for q in ti.static(range(1, 19)):
                     p = ti.static(_OPP[q])
                     if gas_mask & ti.static(1 << q):
                         fin[q] = fa[p] + fa[q] - fo[p]
         rho, jm = moments(fin)
-        u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
+        u = jm * (1.0 / rho) + ti.Vector([0.0, 0.0, -0.5 * g])
         if not (rho > RHO_MIN and rho < RHO_MAX):
-            bad[0] = 1
+            ti.atomic_min(bad[0], step)
         uu = u.dot(u)
         if uu > SPEED_LIMIT * SPEED_LIMIT:
             # runaway cell (a stranded droplet under gravity): move its
@@ -280,9 +334,11 @@ def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.templa
             u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
             fin += feq(rho, u_cap) - feq(rho, u)
             u = u_cap
-        f[dst, i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
-        rho_out[i, j, k] = rho
+        fdst[i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
         if ti.static(free_surface):
+            # the surface passes need the density; the plain step leaves it to
+            # store_density when it is read
+            rho_out[i, j, k] = rho
             # sum the small terms first: added one by one to m ~ 1 they would
             # round away systematically (a float32 mass leak)
             for q in ti.static(range(1, 19)):
@@ -302,22 +358,38 @@ def _stream_collide_cell(i, j, k, n, dst, f: ti.template(), src, flag: ti.templa
 
 
 @ti.kernel
-def stream_collide(f: F19, src: ti.i32, flag: U8, bulk: U8, mass: F32, massex: F32,
-                   phi: F32, rho_out: F32, wall_u: V3, bad: I32, tau0: ti.f32, les_c: ti.f32,
-                   g: ti.f32, les: ti.template(), free_surface: ti.template(),
+def stream_collide(fsrc: F19, fdst: F19, flag: U8, bulk: U8, mass: F32, massex: F32,
+                   phi: F32, rho_out: F32, wall_u: V3, bad: I32, step: ti.i32, tau0: ti.f32,
+                   les_c: ti.f32, g: ti.f32, les: ti.template(), free_surface: ti.template(),
                    periodic: ti.template(), loop3d: ti.template()):
-    """Pull-stream buffer ``src`` into buffer 1 - src and collide; mass exchange."""
+    """Pull-stream ``fsrc`` into ``fdst`` and collide; mass exchange.
+
+    The two buffers are separate fields passed as templates, so both parities are
+    compiled with constant addresses. A density out of range (or NaN) writes the lowest
+    such ``step`` into ``bad[0]``, which the host reads once per :meth:`step` call.
+    """
     n = interior(flag)
-    dst = 1 - src
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _stream_collide_cell(i, j, k, n, dst, f, src, flag, bulk, mass, massex, phi, rho_out, wall_u, bad,
-                                 tau0, les_c, g, les, free_surface, periodic)
+            _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi, rho_out,
+                                 wall_u, bad, step, tau0, les_c, g, les, free_surface, periodic)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
-                _stream_collide_cell(i, j, k, n, dst, f, src, flag, bulk, mass, massex, phi, rho_out, wall_u,
-                                     bad, tau0, les_c, g, les, free_surface, periodic)
+                _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi,
+                                     rho_out, wall_u, bad, step, tau0, les_c, g, les,
+                                     free_surface, periodic)
+
+
+@ti.kernel
+def store_density(f: F19, flag: U8, rho: F32):
+    """Density of the distributions ``f`` into ``rho`` at fluid/interface cells (the plain
+    step does not write it every step)."""
+    n = interior(flag)
+    for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+        if flag[i, j, k] & (L.FLUID | L.INTERFACE):
+            r, _ = moments(f[i, j, k])
+            rho[i, j, k] = r
 
 
 @ti.func
@@ -351,7 +423,7 @@ def surface_1(flag: U8, periodic: ti.template(), loop3d: ti.template()):
 
 
 @ti.func
-def _surface_2_cell(i, j, k, n, f: ti.template(), buf, flag: ti.template(), rho: ti.template(), g,
+def _surface_2_cell(i, j, k, n, f: ti.template(), flag: ti.template(), rho: ti.template(), g,
                     periodic: ti.template()):
     """One cell of :func:`surface_2`."""
     fl = flag[i, j, k]
@@ -362,11 +434,11 @@ def _surface_2_cell(i, j, k, n, f: ti.template(), buf, flag: ti.template(), rho:
             a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
             fn = flag[a, b, c]
             if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
-                _, un = fluid_velocity(f[buf, a, b, c], g)
+                _, un = fluid_velocity(f[a, b, c], g)
                 us += un
                 cnt += 1
         _, u_n = neighbour_mean(0.0, us, cnt)  # the density is the atmosphere's, not theirs
-        f[buf, i, j, k] = feq(1.0, u_n)
+        f[i, j, k] = feq(1.0, u_n)
         rho[i, j, k] = 1.0
     elif fl == L.IG:
         for q in ti.static(range(1, 19)):
@@ -376,7 +448,8 @@ def _surface_2_cell(i, j, k, n, f: ti.template(), buf, flag: ti.template(), rho:
 
 
 @ti.kernel
-def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.template(), loop3d: ti.template()):
+def surface_2(f: F19, flag: U8, rho: F32, g: ti.f32, periodic: ti.template(),
+              loop3d: ti.template()):
     """New interface cells: equilibrium of the neighbours' mean velocity at the
     atmospheric density (a new interface cell lies at the free surface, where the
     pressure is the gas pressure). Fluid next to a cell becoming gas -> interface
@@ -391,11 +464,11 @@ def surface_2(f: F19, buf: ti.i32, flag: U8, rho: F32, g: ti.f32, periodic: ti.t
     n = interior(flag)
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _surface_2_cell(i, j, k, n, f, buf, flag, rho, g, periodic)
+            _surface_2_cell(i, j, k, n, f, flag, rho, g, periodic)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
-                _surface_2_cell(i, j, k, n, f, buf, flag, rho, g, periodic)
+                _surface_2_cell(i, j, k, n, f, flag, rho, g, periodic)
 
 
 @ti.func
@@ -487,13 +560,13 @@ def effective_mass(flag: U8, mass: F32, massex: F32, out: ti.types.ndarray(dtype
 
 
 @ti.kernel
-def velocity(f: F19, buf: ti.i32, flag: U8, g: ti.f32,
+def velocity(f: F19, flag: U8, g: ti.f32,
              out: ti.types.ndarray(dtype=ti.f32, ndim=4)):
     """(nx, ny, nz, 3) lattice velocity of fluid/interface cells (0 elsewhere)."""
     n = interior(flag)
     for i, j, k in ti.ndrange(n[0], n[1], n[2]):
         if flag[i + 1, j + 1, k + 1] & (L.FLUID | L.INTERFACE):
-            _, u = fluid_velocity(f[buf, i + 1, j + 1, k + 1], g)
+            _, u = fluid_velocity(f[i + 1, j + 1, k + 1], g)
             for a in ti.static(range(3)):
                 out[i, j, k, a] = u[a]
 
@@ -548,7 +621,7 @@ def classify_cover(occ: ti.types.ndarray(dtype=ti.u8, ndim=3), code: ti.i32, obs
 
 
 @ti.kernel
-def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, bulk: U8, obst: U8,
+def apply_cover(f: F19, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 transit: U8, mass: F32, phi: F32, rho: F32, wall_u: V3, g: ti.f32,
                 periodic: ti.template()):
     """Covered cells turn solid and keep their mass (held in the wall); uncovered cells
@@ -572,7 +645,7 @@ def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 for q in ti.static(range(1, 19)):
                     a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
                     if transit[a, b, c] == 0 and (flag[a, b, c] & (L.FLUID | L.INTERFACE)) != 0:
-                        r, un = fluid_velocity(f[buf, a, b, c], g)
+                        r, un = fluid_velocity(f[a, b, c], g)
                         rs += r
                         us += un
                         cnt += 1
@@ -581,7 +654,7 @@ def apply_cover(f: F19, buf: ti.i32, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 wall_u[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
                 if cnt > 0 or m != 0.0:
                     rho_n, u_n = neighbour_mean(rs, us, cnt)
-                    f[buf, i, j, k] = feq(rho_n, u_n)
+                    f[i, j, k] = feq(rho_n, u_n)
                     rho[i, j, k] = rho_n
                     flag[i, j, k] = ti.u8(L.INTERFACE)
                     phi[i, j, k] = ti.min(ti.max(m / rho_n, 0.0), 1.0)

@@ -61,6 +61,12 @@ MASS_RUNAWAY = 0.05
 #: every this many steps the mass is summed (float64) to catch a runaway.
 MASS_CHECK_EVERY = 64
 _FIRST_MOVING = 2
+#: the blow-up flag's value while no step has blown up
+_NO_BLOW_UP = 2**31 - 1
+#: distribution layout per arch (see FreeSurfaceLBM's ``soa``): direction-major where
+#: threads run a cell each in lock-step (coalesced loads), cell-major on the CPU, where a
+#: thread walks a column and bench/bench_lbm.py measured it faster.
+SOA_BY_ARCH = {"cpu": False, "cuda": True, "vulkan": True}
 __all__ = ["FreeSurfaceLBM", "SimulationBlowUp", "ensure_taichi"]
 _STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
                "mass0", "shape")
@@ -132,17 +138,22 @@ class FreeSurfaceLBM:
         loop3d: a thread per cell (True) or per (i, j) column (False) in the per-step
             kernels; None takes columns on the CPU, cells on a GPU. The two agree to float32
             rounding (each is bit-identical run after run on the CPU).
+        soa: distributions direction-major (True: 19 arrays of cells, so neighbouring
+            threads of a GPU read neighbouring addresses) or cell-major (False: one
+            76-byte record per cell); None takes :data:`SOA_BY_ARCH` of the arch.
     """
 
     def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
                  smagorinsky: float = 0.1, free_surface: bool = True,
-                 periodic: tuple = (False, False, False), loop3d: bool | None = None):
+                 periodic: tuple = (False, False, False), loop3d: bool | None = None,
+                 soa: bool | None = None):
         if not smagorinsky >= 0:
             raise UserError(f"smagorinsky constant must be >= 0, got {smagorinsky}")
         if len(periodic) != 3:
             raise UserError(f"periodic must name three axes, got {periodic}")
         self.arch = ensure_taichi(arch)
         self.loop3d = self.arch != "cpu" if loop3d is None else bool(loop3d)
+        self.soa = SOA_BY_ARCH.get(self.arch, True) if soa is None else bool(soa)
         self.units = units
         self.origin_m = np.asarray(origin_m, dtype=np.float64).reshape(3)
         self.smagorinsky = float(smagorinsky)
@@ -153,7 +164,7 @@ class FreeSurfaceLBM:
         self._g = float(units.gravity_lattice)
         self._les_c = 18.0 * self.smagorinsky**2
         nx, ny, nz = self.shape
-        fields = _acquire_fields((nx + 2, ny + 2, nz + 2))
+        fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa)
         weakref.finalize(self, _release_fields, fields)
         self._f = fields.f
         self._flag, self._obst, self._transit = fields.flag, fields.obst, fields.transit
@@ -161,7 +172,7 @@ class FreeSurfaceLBM:
         self._mass, self._massex = fields.mass, fields.massex
         self._phi, self._rho = fields.phi, fields.rho
         self._wall_u, self._bad = fields.wall_u, fields.bad
-        self._cur = 0  # which buffer of _f holds the current distributions
+        self._cur = 0  # which of the two buffers in _f holds the current distributions
         self.steps = 0
         self._started = False
         self._mass0 = 0.0
@@ -277,8 +288,9 @@ class FreeSurfaceLBM:
         self._wall_u.fill(0.0)
         self._transit.fill(0)
         self._bulk.fill(0)
-        self._bad.fill(0)
-        K.init_equilibrium(self._f, self._rho)
+        self._bad.fill(_NO_BLOW_UP)
+        for f in self._f:
+            K.init_equilibrium(f, self._rho)
         self._cur = 0
         self._mass0 = self.total_mass()
 
@@ -306,28 +318,40 @@ class FreeSurfaceLBM:
 
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
-        """Advance ``n`` steps. Raises :class:`SimulationBlowUp` naming the step."""
+        """Advance ``n`` steps. Raises :class:`SimulationBlowUp` naming the step.
+
+        The kernels are queued without waiting on them: the blow-up flag (the first step
+        whose density left its range) is read once at the end, and the total mass every
+        ``MASS_CHECK_EVERY`` steps, so a GPU runs ahead of the host.
+        """
         self._start()
         per = self.periodic
         for _ in range(int(n)):
-            src = self._cur
-            K.stream_collide(self._f, src, self._flag, self._bulk, self._mass, self._massex,
-                             self._phi, self._rho, self._wall_u, self._bad, self._tau0, self._les_c,
-                             self._g, self._les_c > 0.0, self.free_surface, per, self.loop3d)
-            dst = 1 - src
+            src, dst = self._f[self._cur], self._f[1 - self._cur]
+            K.stream_collide(src, dst, self._flag, self._bulk, self._mass, self._massex,
+                             self._phi, self._rho, self._wall_u, self._bad, self.steps + 1,
+                             self._tau0, self._les_c, self._g, self._les_c > 0.0,
+                             self.free_surface, per, self.loop3d)
             if self.free_surface:
                 K.surface_1(self._flag, per, self.loop3d)
-                K.surface_2(self._f, dst, self._flag, self._rho, self._g, per, self.loop3d)
-                K.surface_3(self._flag, self._mass, self._massex, self._phi, self._rho, per, self.loop3d)
-            self._cur = dst
+                K.surface_2(dst, self._flag, self._rho, self._g, per, self.loop3d)
+                K.surface_3(self._flag, self._mass, self._massex, self._phi, self._rho, per,
+                            self.loop3d)
+            self._cur = 1 - self._cur
             self.steps += 1
-            if self._bad[0]:
-                raise SimulationBlowUp(
-                    f"simulation blew up at step {self.steps} (t = {self.time_s:.4g} s): "
-                    f"density left [{K.RHO_MIN}, {K.RHO_MAX}] or became NaN; lower the "
-                    "lattice speed limit, refine the grid or raise the Smagorinsky constant")
             if self.free_surface and self.steps % MASS_CHECK_EVERY == 0:
+                self._check_blow_up()
                 self._check_mass()
+        self._check_blow_up()
+
+    def _check_blow_up(self) -> None:
+        bad = int(self._bad[0])
+        if bad != _NO_BLOW_UP:
+            t = bad * self.units.dt_s
+            raise SimulationBlowUp(
+                f"simulation blew up at step {bad} (t = {t:.4g} s): "
+                f"density left [{K.RHO_MIN}, {K.RHO_MAX}] or became NaN; lower the "
+                "lattice speed limit, refine the grid or raise the Smagorinsky constant")
 
     def _check_mass(self) -> None:
         m = self.total_mass()
@@ -385,7 +409,7 @@ class FreeSurfaceLBM:
                          ti.Vector((mv.grid.origin_m / dx).tolist()), dx / mv.grid.pitch_m,
                          ti.Vector((v * dt / dx).tolist()), ti.Vector((w * dt).tolist()),
                          ti.Vector(cells(pivot)))
-        K.apply_cover(self._f, self._cur, mv.code, self._flag, self._bulk, self._obst,
+        K.apply_cover(self._f[self._cur], mv.code, self._flag, self._bulk, self._obst,
                       self._transit, self._mass, self._phi, self._rho, self._wall_u, self._g, per)
         K.share_held(mv.code, self._flag, self._obst, self._mass, self._massex, per)
         mv.pose = pose
@@ -444,9 +468,15 @@ class FreeSurfaceLBM:
         out[(fl & L.SOLID) != 0] = L.CELL_SOLID
         return out
 
+    def _current_density(self) -> None:
+        """Bring the density field up to date (the plain step does not write it)."""
+        if not self.free_surface:
+            K.store_density(self._f[self._cur], self._flag, self._rho)
+
     def density(self) -> np.ndarray:
         """(nx, ny, nz) float32 lattice density (1 = atmospheric); 0 where no liquid."""
         self._start()
+        self._current_density()
         rho = self._interior(self._rho)
         fl = self._interior(self._flag)
         return np.where((fl & (L.FLUID | L.INTERFACE)) != 0, rho, 0.0).astype(np.float32)
@@ -455,15 +485,16 @@ class FreeSurfaceLBM:
         """(nx, ny, nz, 3) float32 liquid velocity in m/s (0 in gas and solid cells)."""
         self._start()
         out = np.zeros(self.shape + (3,), dtype=np.float32)
-        K.velocity(self._f, self._cur, self._flag, self._g, out)
+        K.velocity(self._f[self._cur], self._flag, self._g, out)
         return out * np.float32(self.units.dx_m / self.units.dt_s)
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict:
         """Every array needed to resume bit-identically (numpy; poses per obstacle)."""
         self._start()
+        self._current_density()
         d = {
-            "f": self._f.to_numpy()[self._cur],
+            "f": self._f[self._cur].to_numpy(),
             "flag": self._flag.to_numpy(),
             "mass": self._mass.to_numpy(),
             "massex": self._massex.to_numpy(),
@@ -495,7 +526,8 @@ class FreeSurfaceLBM:
                 raise UserError(f"checkpoint lacks the pose of moving obstacle {name!r}")
         self._started = True
         f = np.asarray(d["f"], dtype=np.float32)
-        self._f.from_numpy(np.stack([f, f]))
+        for buf in self._f:
+            buf.from_numpy(f)
         self._cur = 0
         self._flag.from_numpy(np.asarray(d["flag"], dtype=np.uint8))
         self._mass.from_numpy(np.asarray(d["mass"], dtype=np.float32))
@@ -506,7 +538,7 @@ class FreeSurfaceLBM:
         self._wall_u.from_numpy(np.asarray(d["wall_u"], dtype=np.float32))
         self._transit.fill(0)
         self._bulk.from_numpy(np.asarray(d["bulk"], dtype=np.uint8))
-        self._bad.fill(0)
+        self._bad.fill(_NO_BLOW_UP)
         self.steps = int(d["steps"])
         self._mass0 = float(d["mass0"])
         for name, mv in self._moving.items():
@@ -516,10 +548,11 @@ class FreeSurfaceLBM:
 
 @dataclass
 class _Fields:
-    """One solver's taichi fields, padded grid shape (X, Y, Z)."""
+    """One solver's taichi fields, padded grid shape (X, Y, Z), each scalar field dense
+    on its own (a kernel reading flags reads flags only)."""
 
-    shape: tuple
-    f: object  # (2, X, Y, Z) x 19 float32: two buffers of distributions
+    key: tuple  # (shape, soa)
+    f: tuple  # two buffers of distributions, each (X, Y, Z) x 19 float32
     flag: object  # (X, Y, Z) u8 cell flags (lattice.FLUID, ...)
     obst: object  # (X, Y, Z) u8 obstacle id (0 none, 1 static/wall, 2.. moving)
     transit: object  # (X, Y, Z) u8 scratch for obstacle moves
@@ -529,7 +562,7 @@ class _Fields:
     phi: object  # (X, Y, Z) float32 fill
     rho: object  # (X, Y, Z) float32 density
     wall_u: object  # (X, Y, Z) x 3 float32 wall velocity of solid cells
-    bad: object  # (1,) int32 blow-up flag
+    bad: object  # (1,) int32: first step that blew up, or _NO_BLOW_UP
 
 
 #: released field sets by padded shape. Taichi compiles a kernel per field it is given
@@ -539,25 +572,35 @@ class _Fields:
 _FIELD_POOL: dict = {}
 
 
-def _acquire_fields(shape: tuple) -> _Fields:
-    free = _FIELD_POOL.setdefault(shape, [])
+def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
+    key = (shape, soa)
+    free = _FIELD_POOL.setdefault(key, [])
     if free:
         return free.pop()
     fb = ti.FieldsBuilder()
-    f = ti.Vector.field(19, ti.f32)
-    fb.dense(ti.ijkl, (2,) + shape).place(f)
+    bufs = []
+    for _ in range(2):
+        f = ti.Vector.field(19, ti.f32)
+        if soa:  # direction q of cell (i, j, k) at q * X * Y * Z + (i * Y + j) * Z + k
+            for q in range(19):
+                fb.dense(ti.ijk, shape).place(f.get_scalar_field(q))
+        else:  # at ((i * Y + j) * Z + k) * 19 + q
+            fb.dense(ti.ijk, shape).place(f)
+        bufs.append(f)
     flag, obst, transit, bulk = (ti.field(ti.u8) for _ in range(4))
     mass, massex, phi, rho = (ti.field(ti.f32) for _ in range(4))
     wall_u = ti.Vector.field(3, ti.f32)
-    fb.dense(ti.ijk, shape).place(flag, obst, transit, bulk, mass, massex, phi, rho, wall_u)
+    for field in (flag, obst, transit, bulk, mass, massex, phi, rho, wall_u):
+        fb.dense(ti.ijk, shape).place(field)
     bad = ti.field(ti.i32)
     fb.dense(ti.i, 1).place(bad)
     fb.finalize()
-    return _Fields(shape, f, flag, obst, transit, bulk, mass, massex, phi, rho, wall_u, bad)
+    return _Fields(key, tuple(bufs), flag, obst, transit, bulk, mass, massex, phi, rho, wall_u,
+                   bad)
 
 
 def _release_fields(fields: _Fields) -> None:
-    _FIELD_POOL.setdefault(fields.shape, []).append(fields)
+    _FIELD_POOL.setdefault(fields.key, []).append(fields)
 
 
 def _rigid_velocity(pose_a: np.ndarray, pose_b: np.ndarray, elapsed_s: float):
