@@ -9,7 +9,14 @@ wrap).
 
 Each kernel writes only its own cell, and reads only neighbour values the kernel does not
 change, or flag bits that read the same before and after the change: results do not
-depend on the order threads run in (bit-identical runs on the CPU).
+depend on the order threads run in (bit-identical runs on the CPU). The one shared write,
+the blow-up flag, is an atomic minimum (the first bad step), the same in any order.
+
+Each scalar array is a dense field of its own, so a pass over flags moves one byte per
+cell. The two distribution buffers are separate fields: stream_collide is compiled once
+per direction (fsrc, fdst), with constant addresses. How the 19 values of a cell are laid
+out is the solver's choice (:data:`pourgen.sim.solver.SOA_BY_ARCH`); the kernels index
+them the same way either way.
 
 The per-step kernels take ``loop3d``: False runs a thread per (i, j) column walking k (the
 CPU's layout: few threads, each streaming along the contiguous axis), True a thread per
@@ -483,20 +490,30 @@ def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex
                     phi: ti.template(), rho: ti.template(), periodic: ti.template()):
     """One cell of :func:`surface_3`."""
     fl = flag[i, j, k]
-    if fl & L.SOLID:
-        massex[i, j, k] = 0.0
+    m = 0.0
+    settled = True  # nothing to convert or hand out: only a stale excess share to clear
+    if fl == L.GAS:
+        m = mass[i, j, k]
+        settled = m == 0.0
+    elif fl == L.FLUID:
+        m = mass[i, j, k]
+        settled = ti.abs(m - rho[i, j, k]) < ROUNDING_EXCESS
+    elif (fl & L.SOLID) == 0:
+        m = mass[i, j, k]
+        settled = False
+    if settled:
+        # a solid cell, the bulk of the liquid (fill 1, mass = density to rounding) or
+        # empty gas (fill 0) keep their mass, fill and flag: reads, no writes
+        if massex[i, j, k] != 0.0:
+            massex[i, j, k] = 0.0
     else:
         r = rho[i, j, k]
-        m = mass[i, j, k]
         ex = 0.0
         ph = 0.0
         if fl == L.FLUID or fl == L.IF:
             ex = m - r
+            m = r
             ph = 1.0
-            if fl == L.FLUID and ti.abs(ex) < ROUNDING_EXCESS:
-                ex = 0.0
-            else:
-                m = r
             flag[i, j, k] = ti.u8(L.FLUID)
         elif fl == L.INTERFACE or fl == L.GI:
             if m > r:
@@ -527,7 +544,8 @@ def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex
 
 
 @ti.kernel
-def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template(), loop3d: ti.template()):
+def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti.template(),
+              loop3d: ti.template()):
     """Apply the conversions; mass outside [0, rho] is split among liquid neighbours.
 
     A fluid cell's mass differs from its density by float32 rounding noise after most

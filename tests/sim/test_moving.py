@@ -104,9 +104,9 @@ def test_carried_and_tilted_cup_keeps_its_liquid():
     assert s.obstacle_mask("cup").sum() > 0
 
 
-def _paddle_scene(loop3d=None):
+def _paddle_scene(loop3d=None, soa=None):
     units = Units.from_resolution((0.12, 0.03, 0.06), 24, max_speed_m_s=0.5)
-    s = solver.FreeSurfaceLBM(units, arch="cpu", loop3d=loop3d)
+    s = solver.FreeSurfaceLBM(units, arch="cpu", loop3d=loop3d, soa=soa)
     paddle = trimesh.creation.box(extents=(0.0125, 0.03 + 0.02, 0.05))
     s.add_moving_obstacle("paddle", paddle, trimesh.transformations.translation_matrix(
         (0.02, 0.015, 0.035)))
@@ -152,13 +152,14 @@ def test_moving_obstacle_resume_is_bit_identical():
         assert np.array_equal(da[key], db[key]), key
 
 
-def test_thread_per_cell_and_per_column_agree():
-    """The GPU's loop layout (a thread per cell), run on the CPU, against the CPU's (a
-    thread per column): a paddle making waves for 60 steps, interface conversions
-    included. The compiler schedules the float32 arithmetic of the two differently (last-bit
-    differences from the first step), so they agree to rounding, and in every flag."""
-    a, b = _paddle_scene(loop3d=False), _paddle_scene(loop3d=True)
-    assert (a.loop3d, b.loop3d) == (False, True)
+def test_gpu_layout_and_cpu_layout_agree():
+    """The GPU's layout (a thread per cell, distributions direction-major), run on the
+    CPU, against the CPU's (a thread per column, cell-major): a paddle making waves for 60
+    steps, interface conversions included. The compiler schedules the float32 arithmetic
+    of the two differently (last-bit differences from the first step), so they agree to
+    rounding, and in every flag."""
+    a, b = _paddle_scene(loop3d=False, soa=False), _paddle_scene(loop3d=True, soa=True)
+    assert (a.loop3d, a.soa, b.loop3d, b.soa) == (False, False, True, True)
     _push(a, 60)
     _push(b, 60)
     da, db = a.state_dict(), b.state_dict()
@@ -167,6 +168,38 @@ def test_thread_per_cell_and_per_column_agree():
     for key in ("f", "mass", "rho", "phi"):
         np.testing.assert_allclose(db[key], da[key], rtol=0, atol=2e-5, err_msg=key)
     assert b.total_mass() == pytest.approx(a.total_mass(), rel=1e-7)
+
+
+def test_moving_wall_drives_couette_flow_at_its_speed_in_dense_liquid():
+    """A lid sliding at U over liquid of density 1.5 (lattice; deep liquid is denser by its
+    hydrostatic compression) drives the linear Couette profile u(z) = U z / H between it and
+    the floor. The lid hands momentum to the liquid through the moving-wall bounce-back,
+    2 w rho_w (c . U) / c_s^2: without the wall density rho_w the liquid would see a lid at
+    U / rho, a third slower here. Steady after five diffusion times H^2 / nu."""
+    nz, lid = 10, 2
+    height = nz - lid  # liquid cells between the floor (the grid's wall) and the lid
+    units = Units(dx_m=1e-3, dt_s=1e-3, shape=(4, 4, nz), viscosity_m2_s=1e-4, gravity_m_s2=0.0)
+    assert units.tau == pytest.approx(0.8)
+    s = solver.FreeSurfaceLBM(units, arch="cpu", free_surface=False,
+                              periodic=(True, True, False), smagorinsky=0.0)
+    dx = units.dx_m
+    plate = trimesh.creation.box(extents=(0.02, 0.02, (lid + 0.4) * dx))
+    pose = trimesh.transformations.translation_matrix((0.002, 0.002, (height + 1.2) * dx))
+    s.add_moving_obstacle("lid", plate, pose)
+    state = s.state_dict()
+    assert s.obstacle_mask("lid").sum() == 4 * 4 * lid
+    rho0 = 1.5
+    state["f"] = state["f"] * np.float32(rho0)
+    state["rho"] = state["rho"] * np.float32(rho0)
+    s.load_state_dict(state)
+    speed = units.to_si_velocity(0.05)
+    s.set_obstacle_pose("lid", pose, linear_velocity_m_s=(speed, 0.0, 0.0))
+    s.step(int(5 * height**2 / units.nu_lattice))
+    # still that dense (float32 rounding of the steady flow repeats every step: 1.4e-5)
+    assert s.density()[:, :, :height] == pytest.approx(rho0, rel=1e-4)
+    u = s.velocity_m_s()[0, 0, :height, 0]  # the same in every column
+    expected = speed * (np.arange(height) + 0.5) / height  # walls halfway between cells
+    np.testing.assert_allclose(u, expected, rtol=0.01)
 
 
 @pytest.mark.slow

@@ -7,6 +7,9 @@ from pourgen.errors import UserError
 from pourgen.units import Units
 
 solver = pytest.importorskip("pourgen.sim.solver")
+import taichi as ti  # noqa: E402  (installed with the solver)
+
+from pourgen.sim import kernels as K  # noqa: E402
 from pourgen.sim import lattice as L  # noqa: E402
 
 TANK = (0.1, 0.05, 0.1)  # m
@@ -157,3 +160,43 @@ def test_unknown_arch_and_bad_inputs_are_user_errors():
         s.add_liquid_mask(np.ones((3, 3, 3), dtype=bool))
     with pytest.raises(UserError, match="no moving obstacle"):
         s.set_obstacle_pose("cup", np.eye(4))
+
+
+@ti.kernel
+def _eddy_tau(f: ti.types.ndarray(dtype=ti.f32, ndim=4), g: ti.f32, tau0: ti.f32,
+              les_c: ti.f32, force_correction: ti.f32,
+              out: ti.types.ndarray(dtype=ti.f32, ndim=3)):
+    """The collision's relaxation time per interior cell of padded distributions ``f``
+    (X, Y, Z, 19), with the density and velocity the stream-collide step derives; the
+    Guo correction scaled by ``force_correction`` (1: as the solver, 0: left out)."""
+    for i, j, k in out:
+        fin = ti.Vector.zero(ti.f32, 19)
+        for q in ti.static(range(19)):
+            fin[q] = f[i + 1, j + 1, k + 1, q]
+        rho, jm = K.moments(fin)
+        u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
+        out[i, j, k] = K.eddy_tau(fin, rho, u, -force_correction * rho * g, tau0, les_c)
+
+
+def test_eddy_viscosity_vanishes_in_uniform_acceleration():
+    """A periodic box of liquid falls freely under gravity: it accelerates uniformly, with
+    no strain anywhere, so the Smagorinsky eddy viscosity must vanish (tau = tau0). The
+    non-equilibrium momentum flux of Guo-forced distributions carries -(F u + u F) / 2
+    besides the strain; the eddy viscosity estimated without that correction is
+    ~1e-5 in tau here (at lattice speed 0.1 under g = 1e-3), 50 times the corrected one
+    (float32 rounding of second moments ~1/3)."""
+    units = Units(dx_m=1e-3, dt_s=1e-3, shape=(8, 8, 8), viscosity_m2_s=1e-4 / 3.0,
+                         gravity_m_s2=1.0)
+    assert units.gravity_lattice == pytest.approx(1e-3) and units.tau == pytest.approx(0.6)
+    s = solver.FreeSurfaceLBM(units, arch="cpu", free_surface=False,
+                              periodic=(True, True, True), smagorinsky=0.1)
+    s.step(100)
+    f = np.ascontiguousarray(s.state_dict()["f"])
+    uz = units.to_lattice_velocity(s.velocity_m_s()[..., 2])
+    assert uz == pytest.approx(-99.5e-3, rel=1e-4)  # g t, uniform (t = 99.5: Guo's half step)
+    les_c = 18.0 * 0.1**2
+    tau = np.zeros(units.shape, dtype=np.float32)
+    _eddy_tau(f, units.gravity_lattice, units.tau, les_c, 1.0, tau)
+    assert np.abs(tau - units.tau).max() < 2e-7
+    _eddy_tau(f, units.gravity_lattice, units.tau, les_c, 0.0, tau)
+    assert (tau - units.tau).min() > 5e-6
