@@ -7,12 +7,13 @@ Method (Koerner et al. 2005; Thuerey 2007; the kernel split follows Lehmann's Fl
 * ``stream_collide``: pull the distributions; from solid neighbours by moving-wall
   bounce-back (f_q = f_opp + 6 w_q rho (c_q . u_wall), rho the cell's density), from gas
   neighbours reconstructed from the gas density rho_A (f_q = feq_q(rho_A, u) +
-  feq_opp(rho_A, u) - f_opp; rho_A = 1, the atmosphere, see ``kernels.gas_density``). Mass moves across every fluid/interface
-  link as the difference of the two distributions travelling along it, weighted by the
-  mean fill for interface-interface links, and excess mass handed out in the previous
-  step is gathered. TRT collision (magic parameter 1/4) with a Smagorinsky eddy viscosity
-  (its strain rate with Guo's force correction) and Guo's gravity source. Interface cells that over- or under-fill (offset ``kappa``),
-  and lonely ones (no gas neighbour / no fluid neighbour and almost empty), are flagged.
+  feq_opp(rho_A, u) - f_opp; rho_A = 1, the atmosphere, see ``kernels.gas_density``).
+  Mass moves across every fluid/interface link as the difference of the two distributions
+  travelling along it, weighted by the mean fill for interface-interface links, and
+  excess mass handed out in the previous step is gathered. TRT collision (magic parameter
+  1/4) with a Smagorinsky eddy viscosity (its strain rate with Guo's force correction) and
+  Guo's gravity source. Interface cells that over- or under-fill (offset ``kappa``), and
+  lonely ones (no gas neighbour / no fluid neighbour and almost empty), are flagged.
 * ``surface_1``: gas cells next to a cell becoming fluid become interface; interface
   cells about to empty next to one stay interface.
 * ``surface_2``: new interface cells get the equilibrium of their neighbours' mean
