@@ -47,6 +47,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from skimage.measure import find_contours, marching_cubes
 
 from pourgen.records import atomic_write_bytes
@@ -302,28 +304,39 @@ def _smooth(mesh: trimesh.Trimesh, on_tube: np.ndarray, iterations: int, spacing
     if not on_tube.any():
         trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=iterations)
         return
-    before = _piece_volumes(mesh)
+    faces = mesh.faces
+    labels = _pieces(faces, len(mesh.vertices))
+    before = _piece_volumes(mesh.vertices, faces, labels)
     trimesh.smoothing.filter_taubin(mesh, lamb=0.5, nu=0.53, iterations=iterations)
-    labels = before[0]
+    verts = mesh.vertices.view(np.ndarray).copy()
     for _ in range(3):  # the offset changes the area and the normals: later passes take up the rest
-        _, after = _piece_volumes(mesh, labels)
-        normals = mesh.vertex_normals
-        areas = np.zeros(len(mesh.vertices))
-        np.add.at(areas, mesh.faces.ravel(), np.repeat(mesh.area_faces / 3.0, 3))
+        tri = verts[faces]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # (m, 3): 2 x area x normal
+        normals = np.zeros_like(verts)
+        np.add.at(normals, faces.ravel(), np.repeat(cross, 3, axis=0))
+        areas = np.linalg.norm(normals, axis=1) / 6.0  # a third of the faces around each vertex
+        normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-30)
+        after = _piece_volumes(verts, faces, labels)
         tube_area = np.bincount(labels, weights=np.where(on_tube, areas, 0.0), minlength=len(after))
-        offset = np.where(tube_area > 0, (before[1] - after) / np.maximum(tube_area, 1e-30), 0.0)
+        offset = np.where(tube_area > 0, (before - after) / np.maximum(tube_area, 1e-30), 0.0)
         # at most half a sample a pass: a drop a sample across, smoothed to a point, stays one
         offset = np.clip(offset, -0.5 * spacing_m, 0.5 * spacing_m)
-        mesh.vertices = mesh.vertices + np.where(on_tube, offset[labels], 0.0)[:, None] * normals
+        verts += np.where(on_tube, offset[labels], 0.0)[:, None] * normals
+    mesh.vertices = verts
 
 
-def _piece_volumes(mesh: trimesh.Trimesh, labels: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(vertex -> connected piece (n,), each piece's enclosed volume) of a closed mesh."""
-    if labels is None:
-        labels = trimesh.graph.connected_component_labels(mesh.edges_unique, node_count=len(mesh.vertices))
-    tri = mesh.vertices[mesh.faces]
+def _pieces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(n_vertices,) the connected piece of the mesh each vertex belongs to."""
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_vertices, n_vertices))
+    return connected_components(graph, directed=False)[1]
+
+
+def _piece_volumes(verts: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Each connected piece's enclosed volume (signed: outward faces give it > 0)."""
+    tri = verts[faces]
     signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
-    return labels, np.bincount(labels[mesh.faces[:, 0]], weights=signed, minlength=labels.max() + 1)
+    return np.bincount(labels[faces[:, 0]], weights=signed, minlength=labels.max() + 1)
 
 
 def ply_bytes(mesh: trimesh.Trimesh) -> bytes:
