@@ -159,8 +159,12 @@ class LocalExecutor:
                         sched.errored(job, result["message"], str(log), result["kind"])
                     else:  # no result: the worker crashed, was killed, or could not write it
                         kind = KIND_BY_WORKER_EXIT.get(proc.returncode, "error")
-                        why = (f"worker killed by signal {-proc.returncode}" if proc.returncode < 0
-                               else f"worker exited with code {proc.returncode}")
+                        if proc.returncode < 0:
+                            why = f"worker killed by signal {-proc.returncode}"
+                        elif kind != "error":  # it knew the kind but could not write its result
+                            why = f"{kind.replace('-', ' ')} (worker exit code {proc.returncode}, no result written)"
+                        else:
+                            why = f"worker exited with code {proc.returncode}"
                         tail = _tail(log, offset)
                         sched.errored(job, f"{why}; {tail}" if tail else why, str(log), kind)
                 time.sleep(0.02)

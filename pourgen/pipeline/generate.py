@@ -17,7 +17,7 @@ from pathlib import Path
 
 from pourgen import __version__
 from pourgen.config import DatasetConfig, RenderConfig, from_mapping, to_dict
-from pourgen.errors import UserError
+from pourgen.errors import DiskFull, UserError
 from pourgen.pipeline.executors import Failure, make_executor
 from pourgen.pipeline.plan import Job, is_done, plan_jobs, plan_renders, sims_from_records
 from pourgen.records import DATASET_NAME, DatasetIndex, read_json, read_meta, write_json
@@ -162,7 +162,10 @@ def _run_plan(dataset_dir: Path, jobs: list[Job], info: dict, executor: str, add
     final_counts = {"simulations": summary.simulations, "sequences": summary.sequences,
                     "frames": summary.frames,
                     "negatives": sum(1 for e in entries if e.get("negative"))}
-    write_json(dataset_dir / DATASET_NAME, _dataset_json(info, jobs, not summary.failed, final_counts))
+    try:
+        write_json(dataset_dir / DATASET_NAME, _dataset_json(info, jobs, not summary.failed, final_counts))
+    except DiskFull as exc:  # the earlier dataset.json (complete: false) stays; report the jobs first
+        summary.failed.append(Failure(DATASET_NAME, str(exc), None, 1, "disk-full"))
     summary.disk_bytes = _disk_bytes(dataset_dir)
     summary.wall_s = time.perf_counter() - start
     return summary

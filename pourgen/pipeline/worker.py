@@ -30,16 +30,26 @@ def run(dataset_dir: str | Path, job: dict[str, Any], renderers: dict | None = N
     except Exception as exc:
         kind = failure_kind(exc)
         if kind == "error":
-            traceback.print_exc()
             lines = str(exc).strip().splitlines()
             message = f"{type(exc).__name__}: {lines[-1] if lines else ''}".rstrip(": ")
+            _log(traceback.format_exc())
         else:
             if isinstance(exc, OSError):  # a full disk below our writers (a mesh, a video)
                 exc = disk_error(exc.filename or dataset_dir, exc)
             message = " ".join(str(exc).split())
-            print(f"pourgen: error: {message}", file=sys.stderr, flush=True)
+            _log(f"pourgen: error: {message}\n")
         return {"key": job["key"], "ok": False, "kind": kind, "message": message}
     return {"key": job["key"], "ok": True, "kind": None, "message": None}
+
+
+def _log(text: str) -> None:
+    """``text`` to stderr (the job's log); on a full disk the log may take nothing more,
+    and the result (or the exit code) still says what happened."""
+    try:
+        sys.stderr.write(text)
+        sys.stderr.flush()
+    except OSError:
+        pass
 
 
 def main() -> int:
@@ -51,7 +61,7 @@ def main() -> int:
 
         write_json(result_path, result)
     except Exception:  # the disk is full even for the result: the exit code still says why
-        traceback.print_exc()
+        _log(traceback.format_exc())
     return 0 if result["ok"] else WORKER_EXIT[result["kind"]]
 
 

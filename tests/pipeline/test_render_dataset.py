@@ -40,3 +40,35 @@ def test_render_extends_the_index_and_only_reads_the_simulations(tmp_path):
         render_dataset(sims, out, RenderConfig(width=48, height=32, renders_per_sim=2), seed=3, executor="inline")
     with pytest.raises(UserError, match="two simulations named 'syn-a'"):
         render_dataset([sims[0], sims[0]], tmp_path / "twice", config, executor="inline")
+
+
+@pytest.mark.slow
+def test_full_disk_under_render_is_one_line_and_keeps_complete_records(tmp_path):
+    """`pourgen render` into a real 96 KiB tmpfs: the PNG writes of a worker find no space;
+    the run ends with one line and exit code 2, not retried; complete records stay readable."""
+    import subprocess
+    import sys
+
+    from pourgen.records import RenderRecord, is_complete
+
+    sim = write_synthetic_simulation(tmp_path / "sims" / "syn-a", frames=6, sim_id="syn-a")
+    before = _digest(tmp_path / "sims")
+    mount = tmp_path / "small"
+    mount.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mount)]).returncode:
+        pytest.skip("cannot mount a small tmpfs here (needs root)")
+    try:
+        result = subprocess.run([sys.executable, "-m", "pourgen", "render", str(sim), "-o", str(mount / "ds"),
+                                 "-n", "2", "--width", "96", "--height", "72", "--workers", "1"],
+                                capture_output=True, text=True, timeout=600)
+        assert result.returncode == 2, result.stdout + result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert lines[-1].startswith("pourgen: error: disk full: ") and "Traceback" not in result.stderr, lines
+        ran = [line for line in result.stdout.splitlines() if line.startswith("FAILED")]
+        assert ran and all("after 1 attempt(s)" in line for line in ran), ran
+        for record in (mount / "ds" / "renders").iterdir():
+            if is_complete(record):
+                RenderRecord.open(record)
+    finally:
+        subprocess.run(["umount", "-l", str(mount)])
+    assert _digest(tmp_path / "sims") == before
