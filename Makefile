@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TORCH := torch==2.13.0
 
-.PHONY: setup demo test bench lint clean
+.PHONY: setup demo test bench lint clean assets
 
 setup: $(STAMP)
 
@@ -25,6 +25,11 @@ test: setup
 
 bench: setup
 	$(BIN)/python bench/run_all.py
+
+# Re-extract assets/environments/ from Debian's blender-data package (see assets/README.md).
+assets: setup
+	$(BIN)/pip install --quiet -e '.[assets]'
+	$(BIN)/python assets/extract_environments.py
 
 lint: setup
 	$(BIN)/ruff check pourgen train tests bench

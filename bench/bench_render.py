@@ -2,11 +2,13 @@
 
 Three figures from one run over the same scene (the synthetic pour of
 ``pourgen.render.synthetic``: a cup tipping into a bowl, liquid surfaces marched at 2.5 mm
-like the solver's quick preset, 9k-25k triangles; 30 frames, replayed):
-- the full per-frame set: rgb with the refracting liquid + labels + depth, rendered and
-  read back (frames per second);
+like the solver's quick preset, 9k-25k triangles; 30 frames, replayed; the "city"
+environment, its backdrop with moving objects and a pan):
+- the full per-frame set: the key light's shadow map, rgb with environment light, shadows
+  and the refracting liquid + labels + depth, rendered and read back (frames per second);
 - the same with the three PNGs per frame written (as ``render_simulation`` writes them);
-- a plain one-pass colour render of the same scene, read back: the baseline.
+- a plain one-pass colour render of the same scene (same shaders, no shadow map, the
+  liquid opaque), read back: the baseline.
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ def main() -> None:
         scene = SimulationScene(write_synthetic_simulation(Path(tmp) / "sim", frames=FRAMES))
         liquids = [scene.liquid(k) for k in range(FRAMES)]
         poses = [scene.frame_poses(k) for k in range(FRAMES)]
-        video = assets.ProceduralVideo(3)
-        backdrops = [video.frame(k) for k in range(FRAMES)]
+        motion = assets.BackdropMotion(3)
+        backdrops = [motion.overlay(k) for k in range(FRAMES)]
         view = VIEWPOINTS[10]
         camera = Camera(WIDTH, HEIGHT, 49.1, orbit_pose(scene.look_at_m(), view.azimuth_deg, view.pitch_deg,
                                                       view.distance_m))
@@ -47,17 +49,19 @@ def main() -> None:
         renderer = Renderer(WIDTH, HEIGHT)
         for name, mesh in scene.containers.items():
             renderer.set_container(name, mesh, assets.container_texture(name, 1), CONTAINER_CLASSES[name],
-                                   TEXTURE_TILES)
-        renderer.set_texture("table", assets.table_texture())
-        renderer.set_texture("environment", assets.lab_environment())
+                                   TEXTURE_TILES, assets.container_material(1))
+        renderer.set_table(assets.table_texture(0), assets.TABLE_MATERIALS["wood"])
+        renderer.set_environment(assets.environment("city"))  # a sun: sharp shadows
         shading = LiquidShading(1.33, 0.2)
 
         def full(k: int):
-            renderer.set_backdrop_image(backdrops[k])
+            renderer.set_backdrop_overlay(backdrops[k])
+            renderer.set_light(30.0 + motion.rotation_deg(k / 30.0), motion.gain(k / 30.0))
             return renderer.render(camera, poses[k], liquids[k], shading, backdrop_m)
 
         def plain(k: int):
-            renderer.set_backdrop_image(backdrops[k])
+            renderer.set_backdrop_overlay(backdrops[k])
+            renderer.set_light(30.0 + motion.rotation_deg(k / 30.0), motion.gain(k / 30.0))
             return renderer.render_plain(camera, poses[k], liquids[k], backdrop_m)
 
         writer = FrameWriter(Path(tmp) / "out")

@@ -150,9 +150,13 @@ class RenderConfig:
     target_texture: Any = variable(doc="built-in target texture 0-5, or image files")
     reflectivity: Any = variable(doc="liquid reflectivity: normal, none or a number in [0, 1]")
     ior: Any = variable(doc="liquid index of refraction: air-like, low-water, water or a number in [1, 3]")
-    environment: Any = variable(doc="environment map: lab, or equirectangular image files")
+    environment: Any = variable(doc="environment map: city, courtyard, forest, interior, night, studio, sunrise, "
+                                    "sunset, or equirectangular images (.hdr)")
     highlights: Any = variable(doc="specular highlights on the liquid: true or false")
     hfov_deg: Any = variable(doc="horizontal field of view, degrees in [10, 120]")
+    environment_rotation_deg: Any = variable(doc="environment turned about the vertical, degrees in [0, 360]")
+    exposure_ev: Any = variable(doc="stops over the environment's auto exposure, in [-4, 4]")
+    table: Any = variable(doc="table top: wood, laminate, cloth or an index 0-2")
 
     def __post_init__(self) -> None:
         _check(self, "render")

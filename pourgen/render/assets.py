@@ -1,14 +1,17 @@
-"""Procedural render assets, generated deterministically, never downloaded.
+"""Render assets: the environment maps of ``assets/environments/`` and procedural
+textures, materials and backdrop motion, generated deterministically, never downloaded.
 
-- container textures: 6 per role ("pourer", "target"), tileable (H, W, 3) uint8;
-- a table texture;
-- a lab-like equirectangular environment (ceiling light panels, windows, shelves, floor);
-- 8 background videos with motion in them (panning walls, walking figures, swinging and
-  bouncing things, flickering lights), computed frame by frame.
+- 8 HDR environments (CC0, from Debian's blender-data; see assets/README.md): the light,
+  reflections and backdrop of every render, split into a main light and the rest;
+- container textures: 6 per role ("pourer", "target"), tileable (H, W, 3) uint8 printed
+  and glazed patterns, each with its coat (glossy ceramic or satin plastic);
+- 3 table tops (wood, laminate, cloth) with their coats;
+- 8 backdrop motions: a slow pan of the environment, drifting light, and figures and
+  objects crossing the view, computed frame by frame.
 
-Every built-in asset is a pure function of its index and :data:`ASSET_SEED`, so the same
-index gives the same pixels everywhere. Users pass their own images, equirectangular maps
-and videos by path (:func:`load_image`, :class:`FileVideo`).
+Every procedural asset is a pure function of its index and :data:`ASSET_SEED`, so the
+same index gives the same pixels everywhere. Users pass their own images, equirectangular
+maps and videos by path (:func:`load_image`, :func:`environment`, :class:`FileVideo`).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import colorsys
 import functools
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,9 +32,26 @@ TABLE_TEXTURE_SIZE = 256
 ROLES = ("pourer", "target")
 TEXTURES_PER_ROLE = 6
 VIDEOS = 8
-VIDEO_SIZE = (256, 192)  # width, height
+VIDEO_SIZE = (256, 192)  # width, height of a backdrop overlay
 VIDEO_FPS = 30.0
 TEXTURE_STYLES = ("bands", "checker", "dots", "marble", "diagonal", "speckle")
+TABLES = ("wood", "laminate", "cloth")
+
+
+@dataclass(frozen=True)
+class Material:
+    """An opaque surface: a diffuse base under a clear coat of Schlick ``f0`` (0: matt)
+    and ``roughness`` (the blur of the environment it reflects, the width of its highlight)."""
+
+    f0: float = 0.04
+    roughness: float = 0.2
+
+
+# Glazed ceramic (a sharp reflection) for the painted styles, satin plastic for the printed ones.
+CONTAINER_MATERIALS = {"bands": Material(0.05, 0.08), "checker": Material(0.04, 0.3), "dots": Material(0.04, 0.25),
+                       "marble": Material(0.05, 0.06), "diagonal": Material(0.04, 0.3),
+                       "speckle": Material(0.05, 0.1)}
+TABLE_MATERIALS = {"wood": Material(0.04, 0.3), "laminate": Material(0.04, 0.18), "cloth": Material(0.0, 1.0)}
 
 
 def _rng(*key: object) -> np.random.Generator:
@@ -99,57 +120,183 @@ def container_texture(role: str, index: int) -> np.ndarray:
     return _to_u8(img * (0.85 + 0.3 * grain))
 
 
-@functools.lru_cache(maxsize=1)
-def table_texture() -> np.ndarray:
-    """A light wood-like table top, tileable, (256, 256, 3) uint8."""
-    rng = _rng("table")
+def container_material(spec: int | str) -> Material:
+    """The coat of built-in texture ``spec`` (a user's texture gets a satin coat)."""
+    return CONTAINER_MATERIALS[TEXTURE_STYLES[spec]] if isinstance(spec, int) else Material(0.04, 0.25)
+
+
+@functools.lru_cache(maxsize=3)
+def table_texture(index: int = 0) -> np.ndarray:
+    """Table top ``index`` (0 wood, 1 laminate, 2 cloth), tileable, (256, 256, 3) uint8
+    covering TABLE_TILE_M (0.3 m) a side."""
+    if not 0 <= index < len(TABLES):
+        raise UserError(f"no built-in table {index}: indices 0-{len(TABLES) - 1} ({', '.join(TABLES)})")
+    rng = _rng("table", TABLES[index])
     n = TABLE_TEXTURE_SIZE
     yy, xx = np.mgrid[0:n, 0:n] / n
-    warp = periodic_noise(rng, (n, n), 2.2)
-    rings = np.sin(2 * math.pi * (8 * yy + 2.5 * warp)) * 0.5 + 0.5
-    fine = periodic_noise(rng, (n, n), 0.6)
-    base = np.array([0.72, 0.58, 0.42])
-    dark = np.array([0.55, 0.40, 0.27])
-    img = base * (1 - rings[..., None]) + dark * rings[..., None]
-    return _to_u8(img * (0.9 + 0.2 * fine[..., None]))
-
-
-@functools.lru_cache(maxsize=2)
-def lab_environment(width: int = 512) -> np.ndarray:
-    """A lab-like equirectangular environment, (width/2, width, 3) uint8, zenith row first,
-    column u = azimuth / 2pi + 0.5 (azimuth about world z from +x)."""
-    rng = _rng("environment")
-    h = width // 2
-    theta = (np.arange(h) + 0.5) / h * math.pi
-    phi = ((np.arange(width) + 0.5) / width - 0.5) * 2 * math.pi
-    th, ph = np.meshgrid(theta, phi, indexing="ij")
-    dx, dy, dz = np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)
-    img = np.empty((h, width, 3))
-    # Walls: pale grey-green, a dark bench band at table height, windows at some azimuths.
-    img[:] = np.array([0.78, 0.80, 0.76])
-    bench = (dz > -0.25) & (dz < -0.05)
-    img[bench] = np.array([0.25, 0.27, 0.3])
-    for centre in rng.uniform(-math.pi, math.pi, 3):
-        window = (np.abs(np.angle(np.exp(1j * (ph - centre)))) < 0.35) & (dz > 0.05) & (dz < 0.45)
-        img[window] = np.array([0.85, 0.93, 1.0])
-    shelves = (dz > 0.5) & (dz < 0.62)
-    bottles = np.floor((ph + math.pi) / (2 * math.pi) * 48).astype(int)
-    bottle_rgb = _palette(rng, 48)
-    img[shelves] = bottle_rgb[bottles[shelves] % 48] * 0.8
-    # Ceiling: light grey with bright rectangular fluorescent panels on a plane 1.5 m up.
-    up = dz > 0.62
-    with np.errstate(divide="ignore", invalid="ignore"):
-        px, py = 1.5 * dx / dz, 1.5 * dy / dz
-    img[up] = np.array([0.88, 0.88, 0.86])
-    panels = up & ((px % 1.2) < 0.3) & ((py % 0.8) < 0.55)
-    img[panels] = 1.0
-    # Floor: grey tiles on a plane 0.9 m below.
-    down = dz < -0.25
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fx, fy = -0.9 * dx / dz, -0.9 * dy / dz
-    tiles = (np.floor(fx / 0.3) + np.floor(fy / 0.3)) % 2
-    img[down] = (np.array([0.45, 0.46, 0.48]) + 0.08 * tiles[down][:, None])
+    fine = periodic_noise(rng, (n, n), 0.6)[..., None]
+    if TABLES[index] == "wood":  # planks of oak: growth rings warped by grain, a seam per plank
+        warp = periodic_noise(rng, (n, n), 2.2)
+        plank = np.floor(yy * 3)
+        rings = np.sin(2 * math.pi * (14 * yy + 3.0 * warp + 0.37 * plank)) * 0.5 + 0.5
+        streaks = periodic_noise(rng, (n, n // 8), 1.0)
+        streaks = np.repeat(streaks, 8, axis=1)[:, :n]
+        base, dark = np.array([0.70, 0.52, 0.34]), np.array([0.47, 0.31, 0.18])
+        img = base * (1 - rings[..., None] ** 3) + dark * rings[..., None] ** 3
+        img = img * (0.9 + 0.15 * streaks[..., None]) * (0.92 + 0.12 * fine)
+        seam = (np.abs((yy * 3) % 1.0 - 0.5) > 0.492)[..., None]
+        img = np.where(seam, img * 0.55, img)
+    elif TABLES[index] == "laminate":  # a lab bench: pale speckled high-pressure laminate
+        speck = periodic_noise(rng, (n, n), 0.1)
+        img = np.array([0.80, 0.81, 0.79]) * (0.95 + 0.08 * fine)
+        img = np.where((speck > 0.8)[..., None], img * 0.7, img)
+        img = np.where((speck < 0.15)[..., None], np.minimum(img * 1.08, 1.0), img)
+    else:  # a woven cotton cloth: warp and weft threads, a two-colour check
+        colours = 0.55 * _palette(rng, 2) + 0.45 * np.array([0.75, 0.73, 0.7])  # faded dyes
+        threads = 48
+        u, v = xx * threads, yy * threads
+        over = (np.floor(u) + np.floor(v)) % 2  # which thread lies on top in each cell
+        weave = 0.75 + 0.25 * np.where(over > 0, np.sin(math.pi * (u % 1.0)), np.sin(math.pi * (v % 1.0)))[..., None]
+        check = ((np.floor(xx * 4) + np.floor(yy * 4)) % 2)[..., None]
+        img = (colours[0] * (1 - check) + (0.5 * colours[0] + 0.5 * colours[1]) * check) * weave * (0.9 + 0.2 * fine)
     return _to_u8(img)
+
+
+ENVIRONMENTS = ("city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset")
+ENVIRONMENT_DIR = Path(__file__).resolve().parents[2] / "assets" / "environments"
+KEY_CONE_RAD = math.radians(25.0)  # the main light: the excess radiance within this cone of its peak
+TABLE_GREY_TARGET = 0.4  # auto exposure: a grey (albedo 0.5) table facing up, fully lit, maps to this
+
+
+@dataclass(frozen=True, eq=False)
+class Environment:
+    """An equirectangular environment split into its main light and the rest.
+
+    ``radiance`` (H, W, 3) float32 linear, zenith row first, column u = azimuth / 2pi + 0.5
+    (azimuth about z from +x): what is seen and reflected. For diffuse light the main
+    light's excess radiance (over half the 99.5th percentile, within 25 degrees of where
+    the most energy arrives from) is split off as the directional ``key_rgb`` (irradiance
+    on a surface facing ``key_dir``), which casts the shadows; ``sh`` (9, 3) is the
+    irradiance of the rest in real spherical harmonics (band factors A_l folded in,
+    E(n) = sum sh_i Y_i(n)).
+    ``key_radiance``: the main light's mean radiance over its ``key_solid_angle_sr``;
+    ``key_spread_rad``: the energy-weighted RMS angle of its light about ``key_dir`` (how
+    soft its shadows are).
+    ``exposure``: the linear factor at which a fully lit grey table comes out mid-grey.
+    """
+
+    name: str
+    radiance: np.ndarray
+    sh: np.ndarray
+    key_dir: np.ndarray
+    key_rgb: np.ndarray
+    key_radiance: np.ndarray
+    key_solid_angle_sr: float
+    key_spread_rad: float
+    exposure: float
+
+    def irradiance(self, normal: np.ndarray) -> np.ndarray:
+        """Irradiance (3,) from the environment without its main light on a surface facing ``normal``."""
+        return np.maximum(_sh_basis(np.asarray(normal, float)[None])[0] @ self.sh, 0.0)
+
+
+def _directions(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit directions (H, W, 3) of the pixel centres of an (H, W) equirectangular map and
+    each pixel's solid angle (H, 1) in steradians."""
+    theta = (np.arange(h) + 0.5) / h * math.pi
+    phi = ((np.arange(w) + 0.5) / w - 0.5) * 2.0 * math.pi
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    d = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], axis=-1)
+    return d, (2.0 * math.pi / w) * (math.pi / h) * np.sin(theta)[:, None]
+
+
+def _sh_basis(d: np.ndarray) -> np.ndarray:
+    """The 9 real spherical harmonics of bands 0-2 at unit directions (N, 3): (N, 9)."""
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    return np.stack([np.full_like(x, 0.282095), 0.488603 * y, 0.488603 * z, 0.488603 * x,
+                     1.092548 * x * y, 1.092548 * y * z, 0.315392 * (3 * z * z - 1), 1.092548 * x * z,
+                     0.546274 * (x * x - y * y)], axis=1)
+
+
+SH_BAND_FACTORS = np.array([math.pi] + [2 * math.pi / 3] * 3 + [math.pi / 4] * 5)  # cosine-lobe convolution
+
+
+def environment_from_radiance(name: str, radiance: np.ndarray) -> Environment:
+    """Split an equirectangular radiance map (H, W, 3) into main light and the rest, and
+    derive its irradiance harmonics and auto exposure (see :class:`Environment`)."""
+    import cv2
+
+    rgb = np.ascontiguousarray(radiance, dtype=np.float32)[..., :3]
+    h, w = rgb.shape[:2]
+    d, d_omega = _directions(h, w)
+    lum = rgb.astype(np.float64) @ np.array([0.2126, 0.7152, 0.0722])
+    # The main light: where the most energy arrives from within a few degrees (blurred
+    # energy per pixel, wrapping in azimuth), the excess over a threshold within a cone.
+    step = max(1, h // 64)
+    energy = (lum * d_omega)[: h // step * step, : w // step * step]
+    energy = energy.reshape(h // step, step, w // step, step).sum(axis=(1, 3))
+    pad = energy.shape[1] // 4
+    blurred = cv2.GaussianBlur(np.hstack([energy[:, -pad:], energy, energy[:, :pad]]), (0, 0), 2.0)[:, pad:-pad]
+    i, j = np.unravel_index(int(np.argmax(blurred)), blurred.shape)
+    peak = d[min(h - 1, i * step + step // 2), min(w - 1, j * step + step // 2)]
+    in_cone = (d @ peak) > math.cos(KEY_CONE_RAD)
+    threshold = 0.5 * float(np.percentile(lum, 99.5))
+    excess_lum = np.where(in_cone, np.maximum(lum - threshold, 0.0), 0.0)
+    scale = np.where(lum > 0, excess_lum / np.maximum(lum, 1e-12), 0.0)[..., None]
+    excess = rgb * scale  # the main light keeps its colour
+    weights = excess_lum * d_omega
+    key_rgb = (excess * d_omega[..., None]).reshape(-1, 3).sum(axis=0)
+    if weights.sum() > 0:
+        key_dir = (d * weights[..., None]).reshape(-1, 3).sum(axis=0)
+        key_dir /= np.linalg.norm(key_dir)
+        key_solid_angle = float((d_omega * (excess_lum > 0)).sum())
+        angle = np.arccos(np.clip(d @ key_dir, -1.0, 1.0))
+        key_spread = float(np.sqrt((weights * angle**2).sum() / weights.sum()))
+    else:  # a uniform map: no main light
+        key_dir, key_solid_angle, key_spread = peak, 0.0, 0.0
+    rest = (rgb - excess).astype(np.float32)
+    coeffs = (_sh_basis(d.reshape(-1, 3)) * np.broadcast_to(d_omega, (h, w)).reshape(-1, 1)).T @ rest.reshape(-1, 3)
+    sh = coeffs * SH_BAND_FACTORS[:, None]
+    up = np.array([0.0, 0.0, 1.0])
+    e_up = np.maximum(_sh_basis(up[None])[0] @ sh, 0.0) + key_rgb * max(float(key_dir[2]), 0.0)
+    e_up_lum = float(e_up @ np.array([0.2126, 0.7152, 0.0722]))
+    exposure = TABLE_GREY_TARGET * math.pi / (0.5 * e_up_lum) if e_up_lum > 0 else 1.0
+    return Environment(name, rgb, sh.astype(np.float32), key_dir.astype(np.float32), key_rgb.astype(np.float32),
+                       (key_rgb / max(key_solid_angle, 1e-6)).astype(np.float32), key_solid_angle, key_spread,
+                       exposure)
+
+
+def read_hdr(path: str | Path, what: str = "environment map") -> np.ndarray:
+    """Linear radiance (H, W, 3) float32 from a Radiance .hdr (or any float image OpenCV
+    reads); an 8-bit image is taken as sRGB and linearised."""
+    import cv2
+
+    path = Path(path).expanduser()
+    if not path.is_file():
+        raise UserError(f"{what} not found: {path}")
+    if path.suffix.lower() in (".hdr", ".pic", ".exr"):
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if img is None or img.ndim != 3:
+            raise UserError(f"cannot read {what} {path}: not an RGB float image OpenCV reads")
+        return np.ascontiguousarray(img[..., 2::-1], dtype=np.float32)
+    return srgb_to_linear(load_image(path, what))
+
+
+def srgb_to_linear(image: np.ndarray) -> np.ndarray:
+    """An 8-bit display image as linear float32 (the renderer's gamma 2.2)."""
+    return (np.asarray(image, np.float32) / 255.0) ** 2.2
+
+
+@functools.lru_cache(maxsize=4)
+def environment(spec: str) -> Environment:
+    """A built-in environment by name (:data:`ENVIRONMENTS`) or a user's equirectangular
+    map by path (.hdr linear radiance, or an 8-bit image taken as sRGB)."""
+    if spec in ENVIRONMENTS:
+        path = ENVIRONMENT_DIR / f"{spec}.hdr"
+        if not path.is_file():
+            raise UserError(f"built-in environment {spec!r} is missing ({path}): run `make assets`")
+        return environment_from_radiance(spec, read_hdr(path))
+    return environment_from_radiance(Path(spec).stem, read_hdr(spec))
 
 
 def load_image(path: str | Path, what: str = "image") -> np.ndarray:
@@ -172,68 +319,81 @@ def load_image(path: str | Path, what: str = "image") -> np.ndarray:
     return np.ascontiguousarray(img[..., :3])
 
 
-class ProceduralVideo:
-    """Built-in background video ``index`` (0-7): a lab wall, panning or still, with
-    figures and objects moving across it; :meth:`frame` computes frame k at 30 fps."""
+class BackdropMotion:
+    """Built-in backdrop motion ``index`` (0-7): what changes behind the scene from frame
+    to frame, as the paper's video of activity in the lab did.
+
+    - :meth:`rotation_deg`: a slow pan, the environment (its light and shadows too) turning
+      about the vertical, as if the table stood on a slowly turning stage;
+    - :meth:`gain`: drifting light (passing clouds, a flickering lamp), a factor on the exposure;
+    - :meth:`overlay`: figures walking and objects bouncing or sliding across the view, an
+      RGBA image (colour as albedo, lit by the environment; alpha as coverage, soft-edged
+      as things out of focus are) drawn over the environment behind the scene.
+    """
 
     def __init__(self, index: int):
         if not 0 <= index < VIDEOS:
             raise UserError(f"no built-in background video {index}: indices 0-{VIDEOS - 1}")
         self.index = index
-        rng = _rng("video", index)
+        rng = _rng("motion", index)
         w, h = VIDEO_SIZE
-        pano_w = 3 * w
-        colours = _palette(rng, 4)
-        noise = periodic_noise(rng, (h, pano_w), 1.6)[..., None]
-        yy, xx = np.mgrid[0:h, 0:pano_w]
-        wall = colours[0] * 0.5 + 0.4
-        pano = np.broadcast_to(wall, (h, pano_w, 3)) * (0.8 + 0.3 * noise)
-        # Shelves, cupboards and posters on the wall, at random places along the panorama.
-        for _ in range(10):
-            x0, y0 = rng.integers(0, pano_w), rng.integers(0, h - 20)
-            bw, bh = rng.integers(15, 70), rng.integers(10, 60)
-            box = ((xx - x0) % pano_w < bw) & (yy >= y0) & (yy < y0 + bh)
-            pano[box] = _palette(rng, 1)[0]
-        self.pano = pano
-        self.pan_px_s = float(rng.choice([0.0, 12.0, -20.0, 35.0])) if index % 2 else 0.0
-        self.flicker = 0.06 * float(index % 3 == 2)
-        kinds = ["person", "ball", "box"]
+        self.pan_deg_s = float(rng.choice([-3.0, -1.5, 1.0, 2.0, 4.0])) if index % 4 else 0.0
+        self.gain_amplitude = float(rng.uniform(0.05, 0.2)) if index % 3 != 1 else 0.0
+        self.gain_hz = float(rng.uniform(0.05, 0.4))
+        self.gain_phase = float(rng.uniform(0, 2 * math.pi))
+        kinds = ["person", "person", "ball", "box"]
         self.sprites = []
-        for i in range(int(rng.integers(3, 7))):
-            kind = kinds[(index + i) % 3]
+        for i in range(int(rng.integers(2, 6))):
+            kind = kinds[(index + i) % len(kinds)]
+            size = rng.uniform(0.10, 0.22) * h if kind == "person" else rng.uniform(0.04, 0.09) * h
             self.sprites.append({
                 "kind": kind,
-                "rgb": _palette(rng, 1)[0],
-                "x0": rng.uniform(0, w), "y0": rng.uniform(0.35 * h, 0.85 * h),
-                "vx": rng.uniform(-60, 60), "amp": rng.uniform(0, 25) if kind != "person" else 3.0,
-                "omega": rng.uniform(1.0, 5.0), "phase": rng.uniform(0, 2 * math.pi),
-                "size": rng.uniform(10, 28),
+                "rgb": 0.5 * _palette(rng, 2) + 0.25,  # clothes and things, not signal colours
+                "x0": rng.uniform(0, w), "y0": rng.uniform(0.45 * h, 0.75 * h),
+                "vx": rng.choice([-1, 1]) * rng.uniform(8, 45), "amp": 2.0 if kind == "person" else rng.uniform(5, 30),
+                "omega": rng.uniform(2.0, 7.0), "phase": rng.uniform(0, 2 * math.pi), "size": size,
             })
 
-    def frame(self, k: int) -> np.ndarray:
-        """Frame ``k`` (any k >= 0), (192, 256, 3) uint8."""
+    def rotation_deg(self, t_s: float) -> float:
+        return self.pan_deg_s * t_s
+
+    def gain(self, t_s: float) -> float:
+        return 1.0 + self.gain_amplitude * math.sin(2 * math.pi * self.gain_hz * t_s + self.gain_phase)
+
+    def overlay(self, k: int) -> np.ndarray:
+        """The moving objects of frame ``k`` (any k >= 0), (192, 256, 4) uint8 RGBA."""
         w, h = VIDEO_SIZE
         t = k / VIDEO_FPS
-        shift = int(round(self.pan_px_s * t)) % self.pano.shape[1]
-        img = np.roll(self.pano, -shift, axis=1)[:, :w].copy()
+        rgb = np.zeros((h, w, 3))
+        alpha = np.zeros((h, w))
         for s in self.sprites:
-            cx = (s["x0"] + s["vx"] * t) % (w + 60) - 30
-            cy = s["y0"] + s["amp"] * math.sin(s["omega"] * t + s["phase"])
             r = s["size"]
-            rx, ry = (0.45 * r, 1.6 * r) if s["kind"] == "person" else (r, r)
-            x0, x1 = max(int(cx - rx), 0), min(int(cx + rx) + 1, w)
-            y0, y1 = max(int(cy - ry), 0), min(int(cy + ry) + 1, h)
+            cx = (s["x0"] + s["vx"] * t) % (w + 4 * r) - 2 * r
+            bob = s["amp"] * (abs(math.sin(s["omega"] * t + s["phase"])) if s["kind"] == "ball"
+                              else math.sin(s["omega"] * t + s["phase"]))
+            cy = s["y0"] - bob
+            x0, x1 = max(int(cx - 2 * r), 0), min(int(cx + 2 * r) + 1, w)
+            y0, y1 = max(int(cy - 3 * r), 0), min(int(cy + 3 * r) + 1, h)
             if x0 >= x1 or y0 >= y1:
                 continue
-            yy, xx = np.mgrid[y0:y1, x0:x1]
-            if s["kind"] == "box":
-                mask = np.ones(yy.shape, bool)
+            yy, xx = np.mgrid[y0:y1, x0:x1] + 0.5
+            if s["kind"] == "person":  # a torso and legs in one colour, a head above
+                body = np.maximum(np.abs(xx - cx) / (0.45 * r), np.abs(yy - cy) / (1.4 * r))
+                head = np.hypot(xx - cx, yy - (cy - 1.75 * r)) / (0.32 * r)
+                dist, colour = np.minimum(body, head), np.where((head < body)[..., None], s["rgb"][1], s["rgb"][0])
+            elif s["kind"] == "ball":
+                dist, colour = np.hypot(xx - cx, yy - cy) / r, s["rgb"][0]
             else:
-                mask = ((xx - cx) / rx) ** 2 + ((yy - cy) / ry) ** 2 <= 1.0
-            img[y0:y1, x0:x1][mask] = s["rgb"]
-        if self.flicker:
-            img = img * (1.0 + self.flicker * math.sin(2 * math.pi * 1.3 * t))
-        return _to_u8(img)
+                dist, colour = np.maximum(np.abs(xx - cx), np.abs(yy - cy)) / r, s["rgb"][0]
+            cover = np.clip((1.0 - dist) * r / 1.5, 0.0, 1.0)  # a 1.5-px soft edge
+            # Rounded things: darker toward their sides and their lower part.
+            shade = ((1.0 - 0.35 * np.clip(np.abs(xx - cx) / (1.2 * r), 0, 1) ** 2)
+                     * (1.0 - 0.15 * np.clip((yy - cy) / (2 * r), 0, 1)))
+            colour = colour * shade[..., None]
+            a = alpha[y0:y1, x0:x1]
+            rgb[y0:y1, x0:x1] = rgb[y0:y1, x0:x1] * (1 - cover[..., None]) + colour * cover[..., None]
+            alpha[y0:y1, x0:x1] = a + (1 - a) * cover
+        return _to_u8(np.dstack([rgb, alpha]))
 
 
 class FileVideo:
@@ -262,9 +422,9 @@ class FileVideo:
         return self.frames[k % len(self.frames)]
 
 
-def background_video(spec: int | str):
-    """A built-in video by index (0-7) or a user's video by path."""
-    return ProceduralVideo(spec) if isinstance(spec, int) else FileVideo(spec)
+def background_video(spec: int | str) -> BackdropMotion | FileVideo:
+    """A built-in backdrop motion by index (0-7), or a user's video by path (real footage)."""
+    return BackdropMotion(spec) if isinstance(spec, int) else FileVideo(spec)
 
 
 def texture_image(spec: int | str, role: str) -> np.ndarray:
@@ -281,8 +441,3 @@ def texture_image(spec: int | str, role: str) -> np.ndarray:
         size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
         image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     return image
-
-
-def environment_image(spec: str) -> np.ndarray:
-    """The built-in "lab" environment or a user's equirectangular image by path."""
-    return lab_environment() if spec == "lab" else load_image(spec, "environment map")

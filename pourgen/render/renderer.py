@@ -2,9 +2,11 @@
 
 Passes per frame (all at the output resolution, no multisampling so labels stay exact):
 
-1. opaque: containers (textured, lit), table, and the backdrop showing the background-
-   video frame (unlit) -> a colour and a distance texture for the liquid pass, and the
-   outputs: rgb, labels (visible class in A) and depth in millimetres;
+0. shadow map: containers and liquid seen from the environment's main (key) light;
+1. opaque: containers (textured, glazed), table, and the backdrop (the environment in the
+   camera's direction with moving objects, or a video frame), lit by the environment
+   and the shadowed key light -> a colour and a distance texture for the liquid pass,
+   and the outputs: rgb, labels (visible class in A) and depth in millimetres;
 2. the liquid alone -> its nearest back face, the exit normal and distance (the
    thickness pass), and its amodal mask into the labels' B;
 3. the nearest liquid surface against the opaque depth buffer -> refracted colour (Snell
@@ -12,7 +14,9 @@ Passes per frame (all at the output resolution, no multisampling so labels stay 
    outputs (the visible class into the labels' A);
 4. amodal masks of the containers with the depth test off, each into its own channel.
 
-Negatives skip passes 2 and 3. The projection flips y, so read-back is top row first.
+Negatives skip passes 2 and 3. Shading never touches the label and depth outputs, which
+come from the same rasterised geometry whatever the light. The projection flips y, so
+read-back is top row first.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
 from pourgen.render import shaders
-from pourgen.render.camera import Camera
+from pourgen.render.assets import Environment, Material
+from pourgen.render.camera import Camera, look_at, rigid_inverse
 from pourgen.render.gl import create_context
 from pourgen.render.meshes import MeshData
 
@@ -32,10 +37,29 @@ TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
 AMODAL_MASKS = {VISIBLE_POURER: (True, False, False, False), VISIBLE_TARGET: (False, True, False, False)}
 ALL = (True, True, True, True)
-# World-space lights: a key light above the front of the table and a weaker fill.
-LIGHT_DIRS = (np.array([0.35, -0.45, 1.0]), np.array([-0.7, 0.5, 0.55]))
-LIGHT_RGB = (np.array([0.85, 0.83, 0.8]), np.array([0.35, 0.37, 0.4]))
-AMBIENT_RGB = np.array([0.32, 0.32, 0.34])
+SHADOW_MAP_PX = 512
+SHADOW_MARGIN_M = 0.04
+# Share of the key light a water-like liquid (IOR 1.33) lets through to its shadow (it
+# bends the rest aside); an index-matched liquid (IOR 1) bends nothing and casts none.
+WATER_SHADOW_TRANSMITTANCE = 0.55
+FAR_DISTANCE_M = 1.0e6  # the shadow map's "nothing here"
+MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
+CONTACT_DARKENING = 0.6  # share of the sky a container standing on the table hides at its edge
+GL_SRGB8, GL_SRGB8_ALPHA8 = 0x8C41, 0x8C43
+
+
+def tone_map(radiance: np.ndarray, exposure: float) -> np.ndarray:
+    """Display values in [0, 1] of linear ``radiance`` (..., 3): the shaders' tone curve
+    (ACES filmic fit, display gamma 2) after multiplying by ``exposure``."""
+    x = np.asarray(radiance, np.float64) * exposure
+    y = np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
+    return np.sqrt(y)
+
+
+def rotation_z(angle_deg: float) -> np.ndarray:
+    """(3, 3) rotation about world z by ``angle_deg``."""
+    a = math.radians(angle_deg)
+    return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -131,11 +155,26 @@ class _GpuMesh:
         self.vaos, self.vbo, self.ibo = {}, None, None
 
 
+@dataclass
+class _Container:
+    """A container on the GPU: its mesh, visible class, texture tiling and coat; the
+    corners of its body-frame bounding box (8, 4), its radius about the body z axis and
+    its cavity (rim height, inner radius) in metres."""
+
+    gpu: _GpuMesh
+    visible_class: int
+    tiles: tuple[float, float]
+    material: Material
+    corners: np.ndarray
+    radius_m: float
+    cavity: tuple[float, float]
+
+
 class Renderer:
     """GL resources and passes for frames of ``width`` x ``height`` pixels.
 
-    Set the containers, textures and environment once per sequence, the backdrop image
-    once per frame, then call :meth:`render` per frame.
+    Set the containers, table and environment once per sequence, the light and backdrop
+    (overlay or image) once per frame, then call :meth:`render` per frame.
     """
 
     def __init__(self, width: int, height: int, ctx=None):
@@ -155,6 +194,7 @@ class Renderer:
             "back": program(shaders.LIQUID_BACK_FS),
             "back_closed": program(shaders.LIQUID_BACK_CLOSED_FS),
             "amodal": program(shaders.AMODAL_FS),
+            "shadow": program(shaders.SHADOW_FS),
         }
 
         def target(components: int, dtype: str = "f1", linear: bool = False):
@@ -177,27 +217,38 @@ class Renderer:
         self.back_fbo.color_mask = (ALL, (False, False, True, False))  # labels: the liquid mask only
         self.amodal_fbo = ctx.framebuffer([self.out_labels])
         self.plain_fbo = ctx.framebuffer([target(4)], ctx.depth_renderbuffer(size))
+        self.shadow_map = ctx.texture((SHADOW_MAP_PX, SHADOW_MAP_PX), 2, dtype="f4")
+        self.shadow_map.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.shadow_map.repeat_x = self.shadow_map.repeat_y = False
+        self.shadow_fbo = ctx.framebuffer([self.shadow_map])
 
-        self.containers: dict[str, tuple[_GpuMesh, int, tuple[float, float]]] = {}
+        self.containers: dict[str, _Container] = {}
         self.liquid = _GpuMesh(ctx, self.progs)
         self.table = _GpuMesh(ctx, self.progs)
         self.table.upload(_quad(TABLE_HALF_SIZE_M, TABLE_HALF_SIZE_M))
+        self.table_material = Material(0.04, 0.35)
         self.backdrop = _GpuMesh(ctx, self.progs)
         self.backdrop.upload(_quad(1.0, 1.0))
         self.textures: dict[str, object] = {}
         self._mipmapped: dict[str, np.ndarray] = {}
         self.set_texture("table", np.full((2, 2, 3), 160, np.uint8))
-        self.set_texture("environment", np.full((2, 4, 3), 128, np.uint8))
         self.set_texture("backdrop", np.zeros((2, 2, 3), np.uint8))
         self.set_texture("plain_liquid", np.full((2, 2, 3), 200, np.uint8))
+        self.env: Environment | None = None
+        self.env_texture = None
+        self.backdrop_kind = "backdrop"
+        self.liquid_transmittance = 1.0
+        self.set_environment_radiance("uniform", np.full((8, 16, 3), 0.5, np.float32))
+        self.set_light()
 
     # ---- sequence set-up -------------------------------------------------------------
     def set_texture(self, key: str, image: np.ndarray) -> None:
         """Upload an (H, W, 3) uint8 image (top row first) as texture ``key``: "table",
-        "environment" (equirectangular, zenith row first), "backdrop", or a container's.
+        "backdrop", "overlay" (H, W, 4: RGBA), or a container's.
         The table's texture is mip-mapped (it recedes to the horizon); container textures
         are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
-        image = np.ascontiguousarray(np.asarray(image)[..., :3], dtype=np.uint8)
+        components = 4 if key == "overlay" else 3
+        image = np.ascontiguousarray(np.asarray(image)[..., :components], dtype=np.uint8)
         h, w = image.shape[:2]
         if key == "table" and key in self._mipmapped and np.array_equal(self._mipmapped[key], image):
             return  # mip-map generation is slow on llvmpipe: keep the one already built
@@ -205,8 +256,10 @@ class Renderer:
         if tex is None or tex.size != (w, h):
             if tex is not None:
                 tex.release()
-            tex = self.ctx.texture((w, h), 3, alignment=1)
-            tex.repeat_x = tex.repeat_y = key != "backdrop"
+            # Albedo textures are sRGB (decoded to linear by the sampler); a video frame is shown as it is.
+            srgb = {3: GL_SRGB8, 4: GL_SRGB8_ALPHA8}[components] if key != "backdrop" else None
+            tex = self.ctx.texture((w, h), components, alignment=1, internal_format=srgb)
+            tex.repeat_x = tex.repeat_y = key not in ("backdrop", "overlay")
             self.textures[key] = tex
         tex.write(image.tobytes())
         if key == "table":
@@ -217,25 +270,71 @@ class Renderer:
             tex.filter = (self.mgl.LINEAR, self.mgl.LINEAR)
 
     def set_container(self, name: str, mesh: MeshData, texture: np.ndarray, visible_class: int,
-                      tiles: tuple[float, float] = (2.0, 8.0)) -> None:
-        """Container ``name`` (body-frame mesh, z its axis) with its texture wrapped
-        ``tiles[0]`` times around the axis and ``tiles[1]`` times per metre of height."""
+                      tiles: tuple[float, float] = (2.0, 8.0), material: Material = SATIN) -> None:
+        """Container ``name`` (body-frame mesh, z its axis, its opening up) with its texture
+        wrapped ``tiles[0]`` times around the axis and ``tiles[1]`` times per metre of height."""
         if name in self.containers:
-            self.containers[name][0].release()
+            self.containers[name].gpu.release()
         gpu = _GpuMesh(self.ctx, self.progs)
         gpu.upload(mesh)
         self.set_texture(f"container:{name}", texture)
-        self.containers[name] = (gpu, int(visible_class), tiles)
+        if mesh.empty:
+            lo = hi = np.zeros(3)
+        else:
+            lo, hi = mesh.vertices.min(axis=0).astype(float), mesh.vertices.max(axis=0).astype(float)
+        radius = float(np.linalg.norm(mesh.vertices[:, :2], axis=1).max()) if not mesh.empty else 0.0
+        corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        self.containers[name] = _Container(gpu, int(visible_class), tiles, material, corners, radius,
+                                           (float(hi[2]), 0.9 * radius))
 
     def clear_containers(self) -> None:
         """Forget every container (a new scene)."""
-        for gpu, _cls, _tiles in self.containers.values():
-            gpu.release()
+        for container in self.containers.values():
+            container.gpu.release()
         self.containers = {}
 
+    def set_table(self, texture: np.ndarray, material: Material) -> None:
+        """The table top's texture (tiled every TABLE_TILE_M) and coat."""
+        self.set_texture("table", texture)
+        self.table_material = material
+
+    def set_environment(self, env: Environment) -> None:
+        """The environment that lights the scene and is reflected, refracted and (with
+        :meth:`set_backdrop_overlay`) seen behind it; uploaded as a mip-mapped float16 texture."""
+        if env is self.env:
+            return
+        radiance = np.ascontiguousarray(env.radiance, dtype="f2")
+        h, w = radiance.shape[:2]
+        if self.env_texture is not None:
+            self.env_texture.release()
+        tex = self.ctx.texture((w, h), 3, radiance.tobytes(), dtype="f2")
+        tex.repeat_x, tex.repeat_y = True, False
+        tex.build_mipmaps()
+        tex.filter = (self.mgl.LINEAR_MIPMAP_LINEAR, self.mgl.LINEAR)
+        self.env, self.env_texture = env, tex
+
+    def set_environment_radiance(self, name: str, radiance: np.ndarray) -> None:
+        """:meth:`set_environment` from an equirectangular linear radiance map (H, W, 3)."""
+        from pourgen.render.assets import environment_from_radiance
+
+        self.set_environment(environment_from_radiance(name, radiance))
+
+    def set_light(self, rotation_deg: float = 0.0, exposure_gain: float = 1.0) -> None:
+        """This frame's environment rotation about world z and a factor on the
+        environment's auto exposure (the exposure variable, light changes)."""
+        self.env_rotation = rotation_z(rotation_deg)
+        self.exposure_gain = float(exposure_gain)
+
     def set_backdrop_image(self, image: np.ndarray) -> None:
-        """The current background-video frame, (H, W, 3) uint8."""
+        """Show a picture behind the scene: the current background-video frame, (H, W, 3) uint8."""
         self.set_texture("backdrop", image)
+        self.backdrop_kind = "backdrop"
+
+    def set_backdrop_overlay(self, overlay: np.ndarray) -> None:
+        """Show the environment behind the scene, with the moving objects of ``overlay``
+        (H, W, 4) uint8 RGBA (colour as albedo, alpha as coverage) in front of it."""
+        self.set_texture("overlay", overlay)
+        self.backdrop_kind = "backdrop_env"
 
     # ---- per-frame passes ------------------------------------------------------------
     @staticmethod
@@ -250,49 +349,140 @@ class Renderer:
         half_w = half_h * camera.width / camera.height
         model = camera.pose @ np.diag([half_w, half_h, 1.0, 1.0])
         model[:3, 3] = camera.pose[:3, 3] - distance_m * camera.pose[:3, 2]
-        tw, th = self.textures["backdrop"].size
+        tw, th = self.textures["overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"].size
         # Cover the image with the video frame, cropping its longer side; rows top-down.
         aspect, video_aspect = camera.width / camera.height, tw / th
         crop_u, crop_v = min(1.0, aspect / video_aspect), min(1.0, video_aspect / aspect)
         return model, (crop_u / 2.0, -crop_v / 2.0), (0.5, 0.5)
 
+    def _key_dir_world(self) -> np.ndarray:
+        return self.env_rotation @ self.env.key_dir.astype(float)
+
+    def _lighting_uniforms(self, prog) -> None:
+        env = self.env
+        _set(prog, "u_world_to_env", self.env_rotation.T)
+        _set_array(prog, "u_sh", env.sh)
+        _set(prog, "u_exposure", float(env.exposure * self.exposure_gain))
+        _set(prog, "u_key_dir", self._key_dir_world())
+        _set(prog, "u_key_rgb", env.key_rgb.astype(float))
+
+    def _shadow_pass(self, poses: dict[str, np.ndarray], liquid: MeshData | None, casters) -> np.ndarray:
+        """Render the shadow map of the key light; returns the (4, 4) world -> (map uv,
+        distance along the light) matrix and fills ``self.shadow_texel``."""
+        key = self._key_dir_world()
+        # Fitted to the containers (all of them, so removing one from the casters changes
+        # nothing else), with a margin for liquid beside them; to the liquid if there are none.
+        points = [(np.asarray(poses[n], float) @ c.corners.T).T[:, :3] for n, c in self.containers.items()]
+        if not points and liquid is not None and not liquid.empty:
+            points.append(np.array([liquid.vertices.min(axis=0), liquid.vertices.max(axis=0)], float))
+        self.shadow_fbo.use()
+        self.shadow_fbo.clear(FAR_DISTANCE_M, FAR_DISTANCE_M, 0.0, 0.0)
+        if not points:
+            self.shadow_texel = (1.0 / SHADOW_MAP_PX, 0.0)
+            return np.eye(4)
+        points = np.vstack(points)
+        centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
+        light_view = rigid_inverse(look_at(centre + key, centre))
+        local = points @ light_view[:3, :3].T + light_view[:3, 3]
+        lo, hi = local.min(axis=0) - SHADOW_MARGIN_M, local.max(axis=0) + SHADOW_MARGIN_M
+        half = float(max(hi[0] - lo[0], hi[1] - lo[1])) / 2.0  # square texels
+        mid = (lo + hi) / 2.0
+        near, far = -hi[2], -lo[2]
+        proj = np.array([[1 / half, 0, 0, -mid[0] / half], [0, 1 / half, 0, -mid[1] / half],
+                         [0, 0, -2 / (far - near), -(far + near) / (far - near)], [0, 0, 0, 1]])
+        ctx, prog = self.ctx, self.progs["shadow"]
+        # Nothing is drawn into the border texels, which lookups outside the map clamp to.
+        self.shadow_fbo.scissor = (1, 1, SHADOW_MAP_PX - 2, SHADOW_MAP_PX - 2)
+        ctx.disable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE)
+        ctx.enable(self.mgl.BLEND)
+        ctx.blend_equation = self.mgl.MIN
+        _set(prog, "u_view", light_view)
+        _set(prog, "u_proj", proj)
+        for name in casters:
+            _set(prog, "u_model", np.asarray(poses[name], float))
+            _set(prog, "u_caster", np.array([1.0, 0.0]))
+            self.containers[name].gpu.draw("shadow")
+        if liquid is not None and not liquid.empty:
+            _set(prog, "u_model", np.eye(4))
+            _set(prog, "u_caster", np.array([0.0, 1.0]))
+            self.liquid.draw("shadow")
+        ctx.blend_equation = self.mgl.FUNC_ADD
+        ctx.disable(self.mgl.BLEND)
+        self.shadow_fbo.scissor = None
+        self.shadow_texel = (1.0 / SHADOW_MAP_PX, 2.0 * half / SHADOW_MAP_PX)
+        to_map = np.array([[0.5 / half, 0, 0, 0.5 - 0.5 * mid[0] / half], [0, 0.5 / half, 0, 0.5 - 0.5 * mid[1] / half],
+                           [0, 0, -1.0, 0], [0, 0, 0, 1]])
+        return to_map @ light_view
+
+    def _contacts(self, poses: dict[str, np.ndarray]) -> np.ndarray:
+        """(2, 4) per container: world xy of its footprint centre, its radius and how much
+        the table darkens at its edge (0.6 standing on it, fading as it is lifted by a
+        quarter of its radius; a missing container darkens nothing)."""
+        out = np.zeros((2, 4))
+        out[:, 2] = 1.0
+        for i, (name, c) in enumerate(list(self.containers.items())[:2]):
+            pose = np.asarray(poses[name], float)
+            base = pose @ np.array([0.0, 0.0, c.corners[:, 2].min(), 1.0])
+            height = max(float((pose @ c.corners.T)[2].min()), 0.0)
+            radius = max(c.radius_m, 1e-3)
+            out[i] = (base[0], base[1], radius, CONTACT_DARKENING * math.exp(-height / (0.25 * radius)))
+        return out
+
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
-                     poses: dict[str, np.ndarray], backdrop_distance_m: float,
+                     poses: dict[str, np.ndarray], backdrop_distance_m: float, light_matrix: np.ndarray,
                      plain_liquid: bool = False) -> None:
         ctx = self.ctx
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
+        self.env_texture.use(location=1)
+        self.shadow_map.use(location=2)
+        contacts = self._contacts(poses)
+        radius_px = max(1.0, math.tan(self.env.key_spread_rad) * 0.05 / max(self.shadow_texel[1], 1e-6))
         for kind in shaders.OPAQUE_KINDS:
             prog = self.progs[kind]
             _set(prog, "u_view", view)
             _set(prog, "u_proj", proj)
             _set(prog, "u_eye_world", camera.pose[:3, 3])
-            _set_array(prog, "u_light_dir", [d / np.linalg.norm(d) for d in LIGHT_DIRS])
-            _set_array(prog, "u_light_rgb", LIGHT_RGB)
-            _set(prog, "u_ambient_rgb", AMBIENT_RGB)
             _set(prog, "u_texture", 0)
+            _set(prog, "u_env", 1)
+            _set(prog, "u_shadow", 2)
+            self._lighting_uniforms(prog)
+            _set(prog, "u_light_matrix", light_matrix)
+            _set(prog, "u_shadow_offset_m", 1.5 * self.shadow_texel[1])
+            _set(prog, "u_table_irradiance", self.env.irradiance(self.env_rotation.T @ np.array([0.0, 0.0, 1.0])))
+            _set(prog, "u_shadow_texel", np.array(self.shadow_texel, float))
+            _set(prog, "u_shadow_radius", float(min(radius_px, 4.0)))
+            _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
+            _set_array(prog, "u_contact", contacts)
         # Front to back, so the depth test rejects hidden table and backdrop fragments early.
         if plain_liquid:
-            self._draw_opaque("table", self.liquid, "plain_liquid", np.eye(4), (1.0, 1.0), float(VISIBLE_LIQUID))
-        for name, (gpu, cls, tiles) in self.containers.items():
-            self._draw_opaque("container", gpu, f"container:{name}", poses[name], (tiles[0], -tiles[1]), float(cls))
+            self._draw_opaque("table", self.liquid, "plain_liquid", np.eye(4), (1.0, 1.0), float(VISIBLE_LIQUID),
+                              material=MATT)
+        for name, c in self.containers.items():
+            self._draw_opaque("container", c.gpu, f"container:{name}", poses[name], (c.tiles[0], -c.tiles[1]),
+                              float(c.visible_class), material=c.material, cavity=c.cavity)
         tile = 1.0 / TABLE_TILE_M
-        self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE))
+        self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE),
+                          material=self.table_material)
         model, scale, offset = self._backdrop_model(camera, backdrop_distance_m)
-        self._draw_opaque("backdrop", self.backdrop, "backdrop", model, scale, float(VISIBLE_NONE), offset)
+        texture = "overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"
+        self._draw_opaque(self.backdrop_kind, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
 
     def _draw_opaque(self, kind: str, gpu: _GpuMesh, texture: str, model, scale, cls: float,
-                     offset=(0.0, 0.0)) -> None:
+                     offset=(0.0, 0.0), material: Material = MATT, cavity=(0.0, 0.0)) -> None:
         prog = self.progs[kind]
         self.textures[texture].use(location=0)
         _set(prog, "u_model", np.asarray(model, float))
         _set(prog, "u_tex_scale", np.asarray(scale, float))
         _set(prog, "u_tex_offset", np.asarray(offset, float))
         _set(prog, "u_class", cls)
-        _set(prog, "u_shininess", 40.0)
-        _set(prog, "u_specular", 0.25)
+        _set(prog, "u_f0", float(material.f0))
+        _set(prog, "u_roughness", float(material.roughness))
+        env_width = self.env.radiance.shape[1]
+        _set(prog, "u_env_lod", max(0.0, math.log2(max(material.roughness * env_width / (2 * math.pi), 1.0))))
+        _set(prog, "u_cavity", np.asarray(cavity, float))
         gpu.draw(kind)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
@@ -322,14 +512,15 @@ class Renderer:
         _set(prog, "u_size", np.array([self.width, self.height], float))
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
-        _set_array(prog, "u_light_dir_view", [view[:3, :3] @ (d / np.linalg.norm(d)) for d in LIGHT_DIRS])
-        _set_array(prog, "u_light_rgb", LIGHT_RGB)
+        self._lighting_uniforms(prog)
+        _set(prog, "u_key_dir_view", view[:3, :3] @ self._key_dir_world())
+        _set(prog, "u_key_highlight", tone_map(self.env.key_radiance, self.env.exposure * self.exposure_gain))
         _set(prog, "u_liquid_shininess", 180.0)
         _set(prog, "u_liquid_specular", 0.9)
         _set(prog, "u_liquid_class", float(VISIBLE_LIQUID))
         for i, (name, tex) in enumerate([("u_opaque_color", self.opaque_color),
                                          ("u_opaque_distance", self.opaque_distance),
-                                         ("u_back", self.back), ("u_env", self.textures["environment"])]):
+                                         ("u_back", self.back), ("u_env", self.env_texture)]):
             tex.use(location=i)
             _set(prog, name, i)
         # The nearest surface of a closed mesh faces the camera; an open sheet (a clipped
@@ -352,24 +543,29 @@ class Renderer:
         ctx.disable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE | self.mgl.BLEND)
         _set(prog, "u_view", view)
         _set(prog, "u_proj", proj)
-        for name, (gpu, cls, _tiles) in self.containers.items():
-            self.amodal_fbo.color_mask = AMODAL_MASKS[cls]
+        for name, c in self.containers.items():
+            self.amodal_fbo.color_mask = AMODAL_MASKS[c.visible_class]
             self.amodal_fbo.use()  # moderngl applies a framebuffer's colour mask on use()
             _set(prog, "u_model", np.asarray(poses[name], float))
-            gpu.draw("amodal")
+            c.gpu.draw("amodal")
 
     def render(self, camera: Camera, poses: dict[str, np.ndarray], liquid: MeshData | None,
-               shading: LiquidShading, backdrop_distance_m: float) -> FrameImages:
+               shading: LiquidShading, backdrop_distance_m: float, shadow_casters=None) -> FrameImages:
         """Render one frame. ``poses`` maps each container to its (4, 4) body -> world pose;
         ``liquid`` is the world-frame liquid surface (None or empty: no liquid, a negative);
-        the backdrop stands ``backdrop_distance_m`` in front of the camera."""
+        the backdrop stands ``backdrop_distance_m`` in front of the camera.
+        ``shadow_casters``: the containers drawn into the shadow map (default: all; the
+        liquid always casts its shadow)."""
         self._check_camera(camera)
         self._check_poses(poses)
         view, proj = camera.view(), self.projection(camera)
         has_liquid = liquid is not None and not liquid.empty
         if has_liquid:
             self.liquid.upload(liquid)
-        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m)
+        casters = [n for n in self.containers if shadow_casters is None or n in shadow_casters]
+        light_matrix = self._shadow_pass(poses, liquid if has_liquid and shading.ior != 1.0 else None, casters)
+        self.liquid_transmittance = 1.0 - (1.0 - WATER_SHADOW_TRANSMITTANCE) * min(1.0, (shading.ior - 1.0) / 0.33)
+        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, light_matrix)
         if has_liquid:
             self._liquid_passes(camera, view, proj, shading, liquid.closed)
         self._amodal_pass(view, proj, poses)
@@ -383,14 +579,16 @@ class Renderer:
     def render_plain(self, camera: Camera, poses: dict[str, np.ndarray], liquid: MeshData | None,
                      backdrop_distance_m: float) -> np.ndarray:
         """A plain one-pass colour render of the same scene (the liquid drawn as an opaque
-        lit surface), read back as (H, W, 3) uint8: the baseline of ``bench/bench_render.py``."""
+        lit surface, no shadows), read back as (H, W, 3) uint8: the baseline of
+        ``bench/bench_render.py``."""
         self._check_camera(camera)
         self._check_poses(poses)
         has_liquid = liquid is not None and not liquid.empty
         if has_liquid:
             self.liquid.upload(liquid)
+        light_matrix = self._shadow_pass(poses, None, [])  # an empty map: nothing shadowed
         self._opaque_pass(self.plain_fbo, camera, camera.view(), self.projection(camera), poses,
-                          backdrop_distance_m, plain_liquid=has_liquid)
+                          backdrop_distance_m, light_matrix, plain_liquid=has_liquid)
         rgb = np.frombuffer(self.plain_fbo.read(components=3, alignment=1), np.uint8)
         return rgb.reshape(self.height, self.width, 3)
 

@@ -123,18 +123,22 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     renderer.clear_containers()
     for name, mesh in scene.containers.items():
         spec = variables.pourer_texture if name == "pourer" else variables.target_texture
-        renderer.set_container(name, mesh, assets.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES)
-    renderer.set_texture("table", assets.table_texture())
-    renderer.set_texture("environment", assets.environment_image(variables.environment))
+        renderer.set_container(name, mesh, assets.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES,
+                               assets.container_material(spec))
+    renderer.set_table(assets.table_texture(variables.table), assets.TABLE_MATERIALS[assets.TABLES[variables.table]])
+    renderer.set_environment(assets.environment(variables.environment))
     video = assets.background_video(variables.background_video)
     shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights)
+    exposure = 2.0 ** variables.exposure_ev
 
     sim_frames = list(range(0, scene.frames, frame_stride))
 
     def inputs(sim_frame: int):
-        """The backdrop image and liquid mesh of a frame (read ahead on a thread)."""
-        video_frame = round(sim_frame * assets.VIDEO_FPS / scene.fps)  # the video runs in real time
-        return video.frame(video_frame), None if variables.negative else scene.liquid(sim_frame)
+        """The backdrop (motion overlay or video frame) and liquid mesh of a frame (read
+        ahead on a thread)."""
+        video_frame = round(sim_frame * assets.VIDEO_FPS / scene.fps)  # the backdrop runs in real time
+        backdrop = video.overlay(video_frame) if isinstance(video, assets.BackdropMotion) else video.frame(video_frame)
+        return backdrop, None if variables.negative else scene.liquid(sim_frame)
 
     preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
     writer = FrameWriter(out_dir)
@@ -145,7 +149,14 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
             backdrop, liquid = ahead.result()
             if k + 1 < len(sim_frames):
                 ahead = reader.submit(inputs, sim_frames[k + 1])
-            renderer.set_backdrop_image(backdrop)
+            t_s = sim_frame / scene.fps
+            if isinstance(video, assets.BackdropMotion):
+                renderer.set_backdrop_overlay(backdrop)
+                renderer.set_light(variables.environment_rotation_deg + video.rotation_deg(t_s),
+                                   exposure * video.gain(t_s))
+            else:
+                renderer.set_backdrop_image(backdrop)
+                renderer.set_light(variables.environment_rotation_deg, exposure)
             images = renderer.render(camera, scene.frame_poses(sim_frame), liquid, shading, backdrop_m)
             writer.write(k, images)
             preview.add(preview_frame(images.rgb, images.labels))

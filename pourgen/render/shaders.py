@@ -13,6 +13,8 @@ invariant gl_Position;
 uniform mat4 u_model;   // body -> world
 uniform mat4 u_view;    // world -> camera
 uniform mat4 u_proj;    // camera -> clip
+uniform mat4 u_light_matrix;  // world -> (shadow-map uv, distance along the key light in metres)
+uniform float u_shadow_offset_m;  // shadow lookups start this far out along the surface normal
 in vec3 in_position;    // body frame, metres
 in vec3 in_normal;
 out vec3 v_body;
@@ -20,6 +22,7 @@ out vec3 v_world;
 out vec3 v_view;
 out vec3 v_normal_world;
 out vec3 v_normal_view;
+out vec3 v_light;       // where the surface lies in the shadow map (affine: interpolates exactly)
 void main() {
     vec4 world = u_model * vec4(in_position, 1.0);
     vec4 view = u_view * world;
@@ -29,78 +32,205 @@ void main() {
     v_view = view.xyz;
     v_normal_world = mat3(u_model) * in_normal;
     v_normal_view = mat3(u_view) * v_normal_world;
+    // The outward normal of a solid points to the free side, where the light comes from.
+    v_light = (u_light_matrix * vec4(world.xyz + u_shadow_offset_m * normalize(v_normal_world), 1.0)).xyz;
+}
+"""
+
+# Light and colour shared by the opaque and liquid shaders. Radiance is linear. Diffuse
+# light is the directional key light (the environment's main light, shadowed) plus the
+# irradiance of the rest of the environment from 9 spherical harmonics; glossy coats
+# reflect the mip-mapped environment map itself (the main light's highlight included).
+# ``tone`` maps radiance times the exposure to display values: the ACES filmic fit
+# (Narkowicz 2015) and a display gamma of 2 (a square root: llvmpipe's pow costs several
+# times as much; ``pourgen.render.renderer.tone_map`` is the same in numpy). Albedo
+# textures are sRGB, decoded to linear by the sampler.
+LIGHTING_GLSL = """
+const float PI = 3.14159265359;
+uniform sampler2D u_env;       // equirectangular radiance, zenith row first, mip-mapped
+uniform mat3 u_world_to_env;   // the environment's rotation about world z
+uniform vec3 u_sh[9];          // irradiance harmonics of u_env less its key light (band factors folded in)
+uniform float u_exposure;      // linear factor before the tone curve
+uniform vec3 u_key_dir;        // world, towards the main light
+uniform vec3 u_key_rgb;        // its irradiance on a surface facing it
+
+vec2 env_uv(vec3 d_world) {
+    vec3 d = u_world_to_env * d_world;
+    return vec2(atan(d.y, d.x) / (2.0 * PI) + 0.5, acos(clamp(d.z, -1.0, 1.0)) / PI);
+}
+vec3 env_radiance(vec3 d_world, float lod) {
+    return textureLod(u_env, env_uv(d_world), lod).rgb;
+}
+vec3 env_irradiance(vec3 n_world) {
+    vec3 n = u_world_to_env * n_world;
+    vec3 e = u_sh[0] * 0.282095 + u_sh[1] * (0.488603 * n.y) + u_sh[2] * (0.488603 * n.z)
+           + u_sh[3] * (0.488603 * n.x) + u_sh[4] * (1.092548 * n.x * n.y) + u_sh[5] * (1.092548 * n.y * n.z)
+           + u_sh[6] * (0.315392 * (3.0 * n.z * n.z - 1.0)) + u_sh[7] * (1.092548 * n.x * n.z)
+           + u_sh[8] * (0.546274 * (n.x * n.x - n.y * n.y));
+    return max(e, vec3(0.0));
+}
+vec3 tone(vec3 radiance) {
+    vec3 x = radiance * u_exposure;
+    vec3 y = clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
+    return sqrt(y);
 }
 """
 
 # Opaque surfaces, one program per kind (compile-time branches: llvmpipe would otherwise
 # pay for every branch on every fragment): "container" (texture wrapped about the body z
-# axis, lit from both sides), "table" (planar world-xy texture, lit, matt) and "backdrop"
-# (the video frame, unlit, no depth). Writes the colour and camera-axis distance for the
-# liquid pass, and the rgb, labels (visible class in A) and depth outputs, which the
-# liquid pass then overwrites where the liquid is in front.
+# axis, glazed: diffuse plus an environment-reflecting coat), "table" (planar world-xy
+# texture, mip-mapped, its own coat), "backdrop" (a video frame, unlit, no depth) and
+# "backdrop_env" (the environment seen in the camera's direction, with moving objects from
+# an RGBA overlay). Containers and table are lit by the environment's harmonics and the
+# key light, shadowed by the shadow map (containers and liquid, the liquid letting part
+# of the light through) and, on the table, darkened where a container stands on it.
+# Writes the colour (alpha: 0 where the environment itself is seen, so refraction can
+# look it up by direction) and camera-axis distance for the liquid pass, and the rgb,
+# labels (visible class in A) and depth outputs, which the liquid pass then overwrites
+# where the liquid is in front.
 _OPAQUE_FS = """
 #version 330
 #define SURFACE_{kind}
 const float TAU = 6.28318530718;
+{lighting}
 uniform sampler2D u_texture;
+uniform sampler2D u_shadow;        // distance along the key light of the nearest container (r), liquid (g)
+uniform float u_shadow_offset_m;
+uniform vec2 u_shadow_texel;       // one shadow-map texel: in uv, in metres
+uniform vec3 u_table_irradiance;   // the table faces up: its environment irradiance is one value
+uniform float u_shadow_radius;     // PCF radius in texels (the key light's angular size)
+uniform float u_liquid_transmittance;
+uniform vec4 u_contact[2];         // per container: footprint centre xy, radius, darkening at its edge
+uniform mat4 u_model;
 uniform vec2 u_tex_scale;
 uniform vec2 u_tex_offset;
-uniform float u_class;        // visible class written to the labels: 0 table, 1 pourer, 2 target
+uniform float u_class;             // visible class written to the labels: 0 table, 1 pourer, 2 target
 uniform vec3 u_eye_world;
-uniform vec3 u_light_dir[2];  // world, towards the lights
-uniform vec3 u_light_rgb[2];
-uniform vec3 u_ambient_rgb;
-uniform float u_shininess;
-uniform float u_specular;
+uniform float u_f0;                // Schlick F0 of the coat, 0: matt
+uniform float u_roughness;         // of the coat: how the reflected environment is blurred
+uniform float u_env_lod;           // mip level of u_env matching u_roughness
+uniform vec2 u_cavity;             // containers: rim height and inner radius (body metres), 0: none
 in vec3 v_body;
 in vec3 v_world;
 in vec3 v_view;
 in vec3 v_normal_world;
+in vec3 v_light;
 layout(location = 0) out vec4 f_color;     // sampled by the liquid pass
 layout(location = 1) out float f_distance;  // camera-axis distance (m), sampled by the liquid pass
 layout(location = 2) out vec4 o_rgb;
 layout(location = 3) out vec4 o_labels;
 layout(location = 4) out uint o_depth_mm;
+
+float key_visibility() {
+    // Four taps on a rotated grid: a penumbra of the light's size. Outside the map the
+    // sampler clamps to its border, which is always empty: lit.
+    float depth = v_light.z - u_shadow_offset_m;
+    float r = u_shadow_radius * u_shadow_texel.x;
+    vec2 s0 = textureLod(u_shadow, v_light.xy + vec2(0.35, 1.0) * r, 0.0).rg;
+    vec2 s1 = textureLod(u_shadow, v_light.xy + vec2(-0.35, -1.0) * r, 0.0).rg;
+    vec2 s2 = textureLod(u_shadow, v_light.xy + vec2(1.0, -0.35) * r, 0.0).rg;
+    vec2 s3 = textureLod(u_shadow, v_light.xy + vec2(-1.0, 0.35) * r, 0.0).rg;
+    vec4 container = step(vec4(depth), vec4(s0.r, s1.r, s2.r, s3.r));   // 1: no container in front
+    vec4 liquid = mix(vec4(u_liquid_transmittance), vec4(1.0), step(vec4(depth), vec4(s0.g, s1.g, s2.g, s3.g)));
+    return 0.25 * dot(container, liquid);
+}
+
+float contact_occlusion(vec3 p) {
+    float ao = 1.0;
+    for (int i = 0; i < 2; ++i) {
+        vec4 c = u_contact[i];   // w: how dark right at the footprint (0: lifted off the table)
+        float near = 1.0 - smoothstep(-0.2 * c.z, 0.5 * c.z, length(p.xy - c.xy) - c.z);
+        ao *= 1.0 - c.w * near;
+    }
+    return ao;
+}
+
 void main() {
 #if defined(SURFACE_CONTAINER)
     vec3 albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
 #elif defined(SURFACE_TABLE)
     vec3 albedo = texture(u_texture, v_world.xy * u_tex_scale).rgb;  // mip-mapped: the table recedes
-#else
+#elif defined(SURFACE_BACKDROP)
     vec3 albedo = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0).rgb;
+#else
+    vec4 overlay = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0);
 #endif
+    float alpha = 1.0;
 #if defined(SURFACE_BACKDROP)
     vec3 rgb = albedo;
     o_depth_mm = 0u;   // a picture, not a surface
+#elif defined(SURFACE_BACKDROP_ENV)
+    vec3 dir = normalize(v_world - u_eye_world);
+    vec3 radiance = env_radiance(dir, 0.0);
+    if (overlay.a > 0.0) {   // an object passing: its albedo (sRGB-decoded) lit by the environment
+        vec3 lit_object = overlay.rgb / PI * (env_irradiance(-dir) + u_key_rgb * max(dot(-dir, u_key_dir), 0.0));
+        radiance = mix(radiance, lit_object, overlay.a);
+    }
+    vec3 rgb = tone(radiance);
+    alpha = overlay.a;
+    o_depth_mm = 0u;   // the environment is far away, not a surface
 #else
     vec3 n = normalize(v_normal_world);
     vec3 to_eye = normalize(u_eye_world - v_world);
-    if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
-    vec3 rgb = albedo * u_ambient_rgb;
-    for (int i = 0; i < 2; ++i) {
-        float lambert = max(dot(n, u_light_dir[i]), 0.0);
-        rgb += u_light_rgb[i] * albedo * lambert;
+    float ambient = 1.0;
 #if defined(SURFACE_CONTAINER)
-        vec3 h = normalize(u_light_dir[i] + to_eye);
-        rgb += u_light_rgb[i] * (lambert > 0.0 ? u_specular * pow(max(dot(n, h), 0.0), u_shininess) : 0.0);
-#endif
+    if (u_cavity.x > 0.0) {   // inside a cup or bowl the walls hide most of the sky
+        vec3 n_body = transpose(mat3(u_model)) * n;
+        float r = length(v_body.xy);
+        bool inner = dot(n_body.xy, v_body.xy) < -0.3 * r
+                  || (n_body.z > 0.7 && r < u_cavity.y && v_body.z < u_cavity.x - 0.01);
+        if (inner) ambient = mix(0.35, 1.0, exp(-1.2 * max(u_cavity.x - v_body.z, 0.0) / u_cavity.y));
     }
+#else
+    ambient = contact_occlusion(v_world);
+#endif
+    if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
+    vec3 base = albedo;   // sRGB textures: decoded to linear when sampled
+    float cos_key = max(dot(n, u_key_dir), 0.0);
+    float key = cos_key > 0.0 ? cos_key * key_visibility() : 0.0;
+#if defined(SURFACE_TABLE)
+    vec3 radiance = base / PI * (u_table_irradiance * ambient + u_key_rgb * key);
+#else
+    vec3 radiance = base / PI * (env_irradiance(n) * ambient + u_key_rgb * key);
+#endif
+    if (u_f0 > 0.0) {
+        float cos_v = max(dot(n, to_eye), 0.0);
+        float m = 1.0 - cos_v;
+        float f = u_f0 + (max(1.0 - u_roughness, u_f0) - u_f0) * (m * m) * (m * m) * m;
+        vec3 coat = env_radiance(reflect(-to_eye, n), u_env_lod) * ambient;   // the key light's highlight too
+        radiance = mix(radiance, coat, f);
+    }
+    vec3 rgb = tone(radiance);
     o_depth_mm = uint(clamp(floor(-v_view.z * 1000.0 + 0.5), 0.0, 65535.0));
 #endif
-    f_color = vec4(clamp(rgb, 0.0, 1.0), 1.0);
+    f_color = vec4(rgb, alpha);
     f_distance = -v_view.z;
-    o_rgb = f_color;
+    o_rgb = vec4(rgb, 1.0);
     o_labels = vec4(0.0, 0.0, 0.0, u_class / 255.0);
 }
 """
-OPAQUE_KINDS = ("container", "table", "backdrop")
+OPAQUE_KINDS = ("container", "table", "backdrop", "backdrop_env")
 
 
 def opaque_fs(kind: str) -> str:
     """The opaque fragment shader for surfaces of ``kind`` (one of :data:`OPAQUE_KINDS`)."""
     if kind not in OPAQUE_KINDS:
         raise ValueError(f"unknown opaque surface kind {kind!r}")
-    return _OPAQUE_FS.replace("{kind}", kind.upper())
+    return _OPAQUE_FS.replace("{kind}", kind.upper()).replace("{lighting}", LIGHTING_GLSL)
+
+
+# The shadow map of the key light: containers and liquid seen from the light
+# (orthographic), the distance along the light of the nearest of each kept by MIN
+# blending in a two-channel float target (no depth buffer): r containers, g liquid.
+SHADOW_FS = """
+#version 330
+uniform vec2 u_caster;   // (1, 0): a container, (0, 1): the liquid
+in vec3 v_view;
+out vec2 f_distance;
+void main() {
+    f_distance = mix(vec2(1.0e6), vec2(-v_view.z), u_caster);
+}
+"""
 
 
 # The liquid with its own depth buffer: the nearest back face (the exit surface of a
@@ -141,24 +271,24 @@ void main() {
 """
 
 # Liquid front faces, depth-tested against the opaque depth buffer: refraction through
-# the front and back surfaces (screen-space, the back surface read at the same pixel),
-# Schlick-Fresnel reflection of the equirectangular environment, Blinn-Phong highlights.
-# The liquid has no colour or opacity of its own.
+# the front and back surfaces (screen-space, the back surface read at the same pixel;
+# where the refracted ray leaves the screen or meets the environment itself, the
+# environment is looked up in the ray's direction), Schlick-Fresnel reflection of the
+# environment, a highlight of the key light. The liquid has no colour or opacity of its own.
 _LIQUID_FRONT_FS = """
 #version 330
 {defines}
-const float PI = 3.14159265359;
+{lighting}
 uniform sampler2D u_opaque_color;
 uniform sampler2D u_opaque_distance;
 uniform sampler2D u_back;
-uniform sampler2D u_env;
 uniform mat4 u_proj;
 uniform mat3 u_view_to_world;
 uniform vec2 u_size;
 uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
-uniform vec3 u_light_dir_view[2];
-uniform vec3 u_light_rgb[2];
+uniform vec3 u_key_dir_view;
+uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
 uniform float u_liquid_specular;
 uniform float u_liquid_class;
@@ -197,8 +327,11 @@ void main() {
         vec3 p2 = v_view + t1 * ((z_back - z_front) / max(-t1.z, 0.05));
         float beyond = max(z_opaque - z_back, 0.0);
         vec3 p3 = p2 + t2 * (beyond / max(abs(t2.z), 0.05));
-        vec2 offset = to_pixel(p3) - to_pixel(v_view);
-        refracted = texture(u_opaque_color, (gl_FragCoord.xy + offset) / u_size).rgb;
+        vec2 uv = (gl_FragCoord.xy + to_pixel(p3) - to_pixel(v_view)) / u_size;
+        vec4 seen = texture(u_opaque_color, uv);
+        bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
+        float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
+        refracted = surface < 1.0 ? mix(tone(env_radiance(u_view_to_world * t2, 0.0)), seen.rgb, surface) : seen.rgb;
     }
 #endif
     vec3 rgb = refracted;
@@ -206,17 +339,13 @@ void main() {
     {
         float cos_i = clamp(-dot(V, N), 0.0, 1.0);
         float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
-        vec3 r = normalize(u_view_to_world * reflect(V, N));
-        vec2 uv = vec2(atan(r.y, r.x) / (2.0 * PI) + 0.5, acos(clamp(r.z, -1.0, 1.0)) / PI);
-        rgb = mix(rgb, textureLod(u_env, uv, 0.0).rgb, fresnel);
+        rgb = mix(rgb, tone(env_radiance(u_view_to_world * reflect(V, N), 0.0)), fresnel);
     }
 #endif
 #if defined(HIGHLIGHTS)
     {
-        for (int i = 0; i < 2; ++i) {
-            vec3 h = normalize(u_light_dir_view[i] - V);
-            rgb += u_liquid_specular * u_light_rgb[i] * pow(max(dot(N, h), 0.0), u_liquid_shininess);
-        }
+        vec3 h = normalize(u_key_dir_view - V);
+        rgb += u_liquid_specular * u_key_highlight * pow(max(dot(N, h), 0.0), u_liquid_shininess);
     }
 #endif
     o_rgb = vec4(clamp(rgb, 0.0, 1.0), 1.0);
@@ -225,11 +354,13 @@ void main() {
 }
 """
 
+
 def liquid_front_fs(refraction: bool, reflection: bool, highlights: bool) -> str:
     """The liquid shader with only the terms in use compiled in (llvmpipe would otherwise
     evaluate every branch): refraction (IOR != 1), reflection (reflectivity > 0), highlights."""
     flags = {"REFRACTION": refraction, "REFLECTION": reflection, "HIGHLIGHTS": highlights}
-    return _LIQUID_FRONT_FS.replace("{defines}", "\n".join(f"#define {k}" for k, on in flags.items() if on))
+    defines = "\n".join(f"#define {k}" for k, on in flags.items() if on)
+    return _LIQUID_FRONT_FS.replace("{defines}", defines).replace("{lighting}", LIGHTING_GLSL)
 
 
 # Amodal masks of the containers: depth test off, each drawn with a colour mask that

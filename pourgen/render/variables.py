@@ -3,7 +3,10 @@ or from what a render config says for each.
 
 The paper's space (48 viewpoints = 8 azimuths x 2 pitches x 3 distances, 8 background
 videos, 6 pourer and 6 target textures, reflectivity normal/none, IOR air-like/low-water/
-water) is data in :mod:`pourgen.variants`. A render config (``[render]``, ``--set
+water) is data in :mod:`pourgen.variants`; the look beyond the paper's (8 environments
+turned about the vertical and exposed up or down, 3 table tops) is in
+:mod:`pourgen.render.assets`, and a variable the config leaves unset is drawn from its
+default spec (``Variable.default``). A render config (``[render]``, ``--set
 render.KEY=VALUE``) may set any variable of :data:`VARIABLES` to
 
 - a fixed value: ``ior = 1.5``, ``ior = "water"``, ``pourer_texture = "logo.png"``;
@@ -34,14 +37,18 @@ import numpy as np
 
 from pourgen import variants as space
 from pourgen.errors import UserError
+from pourgen.render.assets import ENVIRONMENTS, TABLES
 
 HFOV_DEG = 49.1  # a 35 mm lens on a 32 mm sensor, as the authors' Blender camera
 
 
 @dataclass(frozen=True)
 class RenderVariables:
-    """What one sequence looks like. Textures and the video are built-in indices or paths;
-    ``environment`` is "lab" or a path to an equirectangular image."""
+    """What one sequence looks like. Textures and the video are built-in indices or paths
+    (a built-in "video" is the motion of the environment backdrop, a path real footage);
+    ``environment`` is a built-in name or the path of an equirectangular map, turned by
+    ``environment_rotation_deg`` about the vertical; ``exposure_ev`` stops over its auto
+    exposure; ``table`` a built-in table top (0 wood, 1 laminate, 2 cloth)."""
 
     viewpoint: int
     background_video: int | str
@@ -50,9 +57,12 @@ class RenderVariables:
     reflectivity: float
     ior: float
     negative: bool
-    environment: str = "lab"
+    environment: str = ENVIRONMENTS[0]
     highlights: bool = True
     hfov_deg: float = HFOV_DEG
+    environment_rotation_deg: float = 0.0
+    exposure_ev: float = 0.0
+    table: int = 0
 
     @property
     def view(self) -> space.Viewpoint:
@@ -124,22 +134,39 @@ def _number(lo: float, hi: float) -> Callable[[str, Any], float]:
 
 
 def _environment(key: str, value: Any) -> str:
-    if value == "lab":
+    if value in ENVIRONMENTS:
         return value
     if not (isinstance(value, str) and Path(value).expanduser().is_file()):
-        raise UserError(f"{key} = {value!r}: expected 'lab' or the path of an equirectangular image")
+        raise UserError(f"{key} = {value!r}: expected one of {', '.join(ENVIRONMENTS)} or the path of an "
+                        "equirectangular image (.hdr radiance, or an 8-bit picture)")
     return str(Path(value).expanduser().resolve())
+
+
+def _table(key: str, value: Any) -> int:
+    if isinstance(value, str) and value in TABLES:
+        return TABLES.index(value)
+    if isinstance(value, str) and value.isdigit():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < len(TABLES):
+        raise UserError(f"{key} = {value!r}: expected one of {', '.join(TABLES)} or an index 0-{len(TABLES) - 1}")
+    return value
 
 
 @dataclass(frozen=True)
 class Variable:
     """What values a render variable takes. ``check(key, value)`` validates one fixed value
     and returns it normalised (a UserError names a bad one); ``numeric`` is "int" or "float"
-    when a range ``"lo..hi"`` makes sense; ``files``: it may be a folder or glob of files."""
+    when a range ``"lo..hi"`` makes sense; ``files``: it may be a folder or glob of files;
+    ``default``: the spec it is drawn from when the config leaves it unset (None: the
+    paper's draw or the field's default)."""
 
     check: Callable[[str, Any], Any]
     numeric: str | None = None
     files: bool = False
+    default: dict[str, Any] | None = None
+
+
+EXPOSURE_EV_RANGE = (-0.7, 0.7)  # stops about each environment's auto exposure
 
 
 #: every render variable a config may set, in the order of their draws (append new ones)
@@ -150,9 +177,12 @@ VARIABLES: dict[str, Variable] = {
     "target_texture": Variable(lambda k, v: _index_or_path(k, v, space.TARGET_TEXTURES), "int", files=True),
     "reflectivity": Variable(lambda k, v: _level(k, v, space.REFLECTIVITY, 0.0, 1.0), "float"),
     "ior": Variable(lambda k, v: _level(k, v, space.IOR, 1.0, 3.0), "float"),
-    "environment": Variable(_environment, files=True),
+    "environment": Variable(_environment, files=True, default={"choices": list(ENVIRONMENTS)}),
     "highlights": Variable(_flag),
     "hfov_deg": Variable(_number(10.0, 120.0), "float"),
+    "environment_rotation_deg": Variable(_number(0.0, 360.0), "float", default={"range": [0.0, 360.0]}),
+    "exposure_ev": Variable(_number(-4.0, 4.0), "float", default={"range": list(EXPOSURE_EV_RANGE)}),
+    "table": Variable(_table, "int", default={"range": [0, len(TABLES) - 1]}),
 }
 
 _NUMBER = r"(-?\d+(?:\.\d+)?(?:[eE]-?\d+)?)"
@@ -215,7 +245,7 @@ def anchor_paths(name: str, raw: Any, base: Path) -> Any:
         return raw
     if isinstance(raw, (list, tuple)):
         return [anchor_paths(name, v, base) for v in raw]
-    if isinstance(raw, str) and raw != "lab" and not raw.isdigit() and not _RANGE.match(raw):
+    if isinstance(raw, str) and raw not in ENVIRONMENTS and not raw.isdigit() and not _RANGE.match(raw):
         path = Path(raw).expanduser()
         return raw if path.is_absolute() else os.path.abspath(base / path)
     return raw
@@ -239,7 +269,7 @@ def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.
     """Draw one sequence's variables: uniform over each factor of the paper's space; a
     negative (no liquid) with probability ``negative_share``; ``viewpoints`` "all" (48)
     or "paper" (6); then each variable that ``specs`` (name -> :func:`resolve_spec`'d
-    spec) sets takes its value from its spec."""
+    spec) sets, or that has a default spec, takes its value from that spec."""
     if not 0.0 <= negative_share <= 1.0:
         raise UserError(f"negative share {negative_share} must lie in [0, 1]")
     if viewpoints not in ("all", "paper"):
@@ -256,7 +286,7 @@ def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.
     changes = {}
     for name, var in VARIABLES.items():
         u = float(rng.random())  # drawn for every variable, set or not
-        spec = (specs or {}).get(name)
+        spec = (specs or {}).get(name) or var.default
         if spec is not None:
             changes[name] = _pick(spec, u, var.numeric)
     return dataclasses.replace(drawn, **changes)

@@ -11,6 +11,7 @@ import pytest
 from render_fixtures import checker, cup, sphere, translation
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
+from pourgen.render.assets import srgb_to_linear
 from pourgen.render.camera import Camera, look_at
 from pourgen.render.meshes import EMPTY_MESH, mesh_from_arrays
 from pourgen.render.renderer import LiquidShading
@@ -25,7 +26,7 @@ def scene(renderer):
     renderer.set_container("pourer", cup(), checker(seed=1), VISIBLE_POURER)
     renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
     renderer.set_texture("table", checker(seed=3))
-    renderer.set_texture("environment", checker(32, seed=4))
+    renderer.set_environment_radiance("checker", srgb_to_linear(checker(32, seed=4)))
     yy, xx = np.mgrid[0:96, 0:128]
     renderer.set_backdrop_image(np.stack([(xx * 2) % 256, (yy * 5) % 256, (xx + yy) % 256], -1).astype(np.uint8))
     camera = Camera(W, H, HFOV, look_at(np.array([0.0, -0.6, 0.25]), np.array([0.0, 0.0, 0.06])))
@@ -107,8 +108,10 @@ def test_refraction_and_reflection_change_only_liquid_pixels(scene):
     for out in (water, shiny):
         changed = (out.rgb != base.rgb).any(axis=2)
         assert changed[on_liquid].mean() > 0.5
-        assert not changed[~on_liquid].any()
+        # Elsewhere only the shadow of the water (an index-matched liquid casts none) darkens pixels.
+        assert (out.rgb <= base.rgb)[~on_liquid].all()
     assert (shiny.rgb != water.rgb).any(axis=2)[on_liquid].mean() > 0.5
+    assert not (shiny.rgb != water.rgb).any(axis=2)[~on_liquid].any()
 
 
 def test_same_inputs_give_identical_bytes(scene):
