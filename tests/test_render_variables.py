@@ -11,6 +11,7 @@ import pytest
 from pourgen import variants as space
 from pourgen.config import DatasetConfig, RenderConfig, load_config, to_dict
 from pourgen.errors import UserError
+from pourgen.render.assets import ENVIRONMENTS
 from pourgen.render.variables import VARIABLES, parse_spec, sample_render_variables
 from pourgen.rng import generator
 
@@ -27,7 +28,10 @@ def test_unset_variables_are_the_papers_space_and_every_variable_is_a_config_key
     assert {v.ior for v in drawn} == set(space.IOR.values())
     assert {v.reflectivity for v in drawn} == set(space.REFLECTIVITY.values())
     assert {v.viewpoint for v in drawn} == set(range(len(space.VIEWPOINTS)))
-    assert {(v.environment, v.highlights) for v in drawn} == {("lab", True)}
+    assert {v.highlights for v in drawn} == {True}
+    assert {v.environment for v in drawn} == set(ENVIRONMENTS)  # unset: drawn from the built-in maps
+    assert {v.table for v in drawn} == {0, 1, 2}
+    assert all(0.0 <= v.environment_rotation_deg <= 360.0 and abs(v.exposure_ev) <= 0.7 for v in drawn)
     paper = draws(RenderConfig(viewpoints="paper"), 100)
     assert {v.viewpoint for v in paper} == set(space.PAPER_VIEWPOINTS)
 
@@ -100,7 +104,7 @@ def test_relative_files_in_a_config_file_are_relative_to_it(tmp_path, monkeypatc
         ("highlights", [], ["render.highlights", "at least one"]),
         ("pourer_texture", "/no/such/*.png", ["render.pourer_texture", "no files"]),
         ("background_video", "/no/such.mp4", ["render.background_video", "no such file"]),
-        ("environment", "moon", ["render.environment", "'lab'"]),
+        ("environment", "moon", ["render.environment", "city"]),
     ],
 )
 def test_bad_values_name_the_key_in_one_line(name, value, words):
