@@ -296,8 +296,9 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]
 
 
 def _anchor_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
-    """``data`` (a config file's mapping) with its relative paths (``sim.from``, render
-    variables' files) taken relative to ``base``, the file's folder."""
+    """``data`` (a config mapping) with its relative paths (``sim.from``, render
+    variables' files) taken relative to ``base`` (a config file's folder; the current
+    folder for ``--set`` values), so that dataset.json and meta.json hold whole paths."""
     sim, render = data.get("sim"), data.get("render")
     if isinstance(sim, dict) and isinstance(sim.get("from"), str) and sim["from"]:
         sim = {**sim, "from": os.path.abspath(base / Path(sim["from"]).expanduser())}
@@ -312,7 +313,7 @@ def _anchor_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
 def load_config(cls: type, path: Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Any:
     """Load ``cls`` from an optional file plus ``--set`` overrides, fully validated."""
     data = _anchor_paths(read_config_file(path), Path(path).parent) if path is not None else {}
-    data = apply_overrides(data, overrides)
+    data = _anchor_paths(apply_overrides(data, overrides), Path.cwd())  # --set paths: from here
     try:
         return from_mapping(cls, data)
     except UserError as exc:
@@ -325,7 +326,7 @@ def load_section(cls: type, section: str, overrides: list[str] | tuple[str, ...]
                  values: Mapping[str, Any] | None = None) -> Any:
     """A stage config (for single-stage commands) from ``values`` (a command's options),
     then its ``--set section.key=value`` overrides; other sections are refused."""
-    data = apply_overrides({section: dict(values or {})}, overrides)
+    data = _anchor_paths(apply_overrides({section: dict(values or {})}, overrides), Path.cwd())
     extra = sorted(set(data) - {section})
     if extra:
         raise UserError(f"unknown config section {extra[0]!r} here: use {section}.KEY=VALUE")

@@ -88,6 +88,9 @@ def test_relative_files_in_a_config_file_are_relative_to_it(tmp_path, monkeypatc
     assert cfg.render.variable_specs() == {
         "environment": {"choices": [str(tmp_path / "clips" / "env.png")]}, "ior": {"range": [1.1, 1.2]},
         "highlights": {"fixed": False}, "reflectivity": {"choices": [0.0, 0.5]}}
+    monkeypatch.chdir(tmp_path)  # a --set path is relative to the current folder, and kept whole
+    here = load_config(DatasetConfig, None, ["render.pourer_texture=clips/env.png"])
+    assert here.render.pourer_texture == str(tmp_path / "clips" / "env.png")
     again = load_config(DatasetConfig, None, [])
     assert to_dict(again)["render"]["ior"] is None and to_dict(again)["sim"]["from"] == ""
 
