@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TORCH := torch==2.13.0
 
-.PHONY: setup demo test bench lint clean assets
+.PHONY: setup demo test bench lint clean assets pathtrace
 
 setup: $(STAMP)
 
@@ -30,6 +30,11 @@ bench: setup
 assets: setup
 	$(BIN)/pip install --quiet -e '.[assets]'
 	$(BIN)/python assets/extract_environments.py
+
+# Our renders against Mitsuba 3's path tracer (bench/bench_pathtrace.py; needs libllvm19 or runs scalar).
+pathtrace: setup
+	$(BIN)/pip install --quiet -e '.[pathtrace]'
+	$(BIN)/python bench/bench_pathtrace.py
 
 lint: setup
 	$(BIN)/ruff check pourgen train tests bench

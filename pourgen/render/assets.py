@@ -165,6 +165,7 @@ def table_texture(index: int = 0) -> np.ndarray:
 ENVIRONMENTS = ("city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset")
 ENVIRONMENT_DIR = Path(__file__).resolve().parents[2] / "assets" / "environments"
 KEY_CONE_RAD = math.radians(25.0)  # the main light: the excess radiance within this cone of its peak
+ZENITH_CONES_RAD = np.radians(np.arange(1, 9) * 11.25)  # 11.25 ... 90 degrees
 TABLE_GREY_TARGET = 0.4  # auto exposure: a grey (albedo 0.5) table facing up, fully lit, maps to this
 
 
@@ -178,7 +179,11 @@ class Environment:
     the most energy arrives from) is split off as the directional ``key_rgb`` (irradiance
     on a surface facing ``key_dir``), which casts the shadows; ``sh`` (9, 3) is the
     irradiance of the rest in real spherical harmonics (band factors A_l folded in,
-    E(n) = sum sh_i Y_i(n)).
+    E(n) = sum sh_i Y_i(n)); ``sh_above`` is that of its upper hemisphere alone and
+    ``sh_below_unit`` (9,) that of a lower hemisphere of radiance 1, so that things on a
+    table see the table, not the ground of the map, below them (:meth:`sh_over`);
+    ``zenith_cones`` (8, 3) the cosine-weighted mean radiance of the rest within cones of
+    :data:`ZENITH_CONES_RAD` about the zenith (the sky seen from deep in a cup).
     ``key_radiance``: the main light's mean radiance over its ``key_solid_angle_sr``;
     ``key_spread_rad``: the energy-weighted RMS angle of its light about ``key_dir`` (how
     soft its shadows are).
@@ -188,12 +193,20 @@ class Environment:
     name: str
     radiance: np.ndarray
     sh: np.ndarray
+    sh_above: np.ndarray
+    sh_below_unit: np.ndarray
+    zenith_cones: np.ndarray
     key_dir: np.ndarray
     key_rgb: np.ndarray
     key_radiance: np.ndarray
     key_solid_angle_sr: float
     key_spread_rad: float
     exposure: float
+
+    def sh_over(self, below_rgb: np.ndarray) -> np.ndarray:
+        """(9, 3) harmonics of this environment with its lower hemisphere replaced by a
+        uniform radiance ``below_rgb`` (3,): what objects standing on a table see."""
+        return (self.sh_above + self.sh_below_unit[:, None] * np.asarray(below_rgb, np.float32)[None]).astype(np.float32)
 
     def irradiance(self, normal: np.ndarray) -> np.ndarray:
         """Irradiance (3,) from the environment without its main light on a surface facing ``normal``."""
@@ -255,13 +268,24 @@ def environment_from_radiance(name: str, radiance: np.ndarray) -> Environment:
     else:  # a uniform map: no main light
         key_dir, key_solid_angle, key_spread = peak, 0.0, 0.0
     rest = (rgb - excess).astype(np.float32)
-    coeffs = (_sh_basis(d.reshape(-1, 3)) * np.broadcast_to(d_omega, (h, w)).reshape(-1, 1)).T @ rest.reshape(-1, 3)
-    sh = coeffs * SH_BAND_FACTORS[:, None]
+    weighted_basis = _sh_basis(d.reshape(-1, 3)) * np.broadcast_to(d_omega, (h, w)).reshape(-1, 1)  # (N, 9)
+    below = (d[..., 2] < 0).reshape(-1)
+    sh = (weighted_basis.T @ rest.reshape(-1, 3)) * SH_BAND_FACTORS[:, None]
+    sh_above = (weighted_basis[~below].T @ rest.reshape(-1, 3)[~below]) * SH_BAND_FACTORS[:, None]
+    sh_below_unit = weighted_basis[below].sum(axis=0) * SH_BAND_FACTORS  # a lower hemisphere of radiance 1
+    # Mean radiance (cosine-weighted) within cones about the zenith: the sky a point deep
+    # in an open container sees through its opening.
+    cos_up = np.broadcast_to(np.clip(d[..., 2], 0.0, None), (h, w))
+    cone_w = cos_up * np.broadcast_to(d_omega, (h, w))
+    angle_up = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
+    zenith_cones = np.array([(rest[angle_up <= a] * cone_w[angle_up <= a, None]).sum(axis=0)
+                             / max(float(cone_w[angle_up <= a].sum()), 1e-12) for a in ZENITH_CONES_RAD])
     up = np.array([0.0, 0.0, 1.0])
     e_up = np.maximum(_sh_basis(up[None])[0] @ sh, 0.0) + key_rgb * max(float(key_dir[2]), 0.0)
     e_up_lum = float(e_up @ np.array([0.2126, 0.7152, 0.0722]))
     exposure = TABLE_GREY_TARGET * math.pi / (0.5 * e_up_lum) if e_up_lum > 0 else 1.0
-    return Environment(name, rgb, sh.astype(np.float32), key_dir.astype(np.float32), key_rgb.astype(np.float32),
+    return Environment(name, rgb, sh.astype(np.float32), sh_above.astype(np.float32),
+                       sh_below_unit.astype(np.float32), zenith_cones.astype(np.float32), key_dir.astype(np.float32), key_rgb.astype(np.float32),
                        (key_rgb / max(key_solid_angle, 1e-6)).astype(np.float32), key_solid_angle, key_spread,
                        exposure)
 

@@ -28,8 +28,8 @@ import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
 from pourgen.render import shaders
-from pourgen.render.assets import Environment, Material
-from pourgen.render.camera import Camera, look_at, rigid_inverse
+from pourgen.render.assets import Environment, Material, srgb_to_linear
+from pourgen.render.camera import FAR_M, Camera, look_at, rigid_inverse
 from pourgen.render.gl import create_context
 from pourgen.render.meshes import MeshData
 
@@ -43,6 +43,8 @@ SHADOW_MARGIN_M = 0.04
 # bends the rest aside); an index-matched liquid (IOR 1) bends nothing and casts none.
 WATER_SHADOW_TRANSMITTANCE = 0.55
 FAR_DISTANCE_M = 1.0e6  # the shadow map's "nothing here"
+ENV_BACKDROP_DISTANCE_M = 0.8 * FAR_M
+REFLECTION_STEP_M = 0.015  # 16 steps: what a reflection meets within 24 cm is found on screen
 MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
 CONTACT_DARKENING = 0.6  # share of the sky a container standing on the table hides at its edge
 GL_SRGB8, GL_SRGB8_ALPHA8 = 0x8C41, 0x8C43
@@ -227,6 +229,7 @@ class Renderer:
         self.table = _GpuMesh(ctx, self.progs)
         self.table.upload(_quad(TABLE_HALF_SIZE_M, TABLE_HALF_SIZE_M))
         self.table_material = Material(0.04, 0.35)
+        self.table_albedo = np.full(3, 0.4)
         self.backdrop = _GpuMesh(ctx, self.progs)
         self.backdrop.upload(_quad(1.0, 1.0))
         self.textures: dict[str, object] = {}
@@ -297,6 +300,7 @@ class Renderer:
         """The table top's texture (tiled every TABLE_TILE_M) and coat."""
         self.set_texture("table", texture)
         self.table_material = material
+        self.table_albedo = srgb_to_linear(texture).reshape(-1, 3).mean(axis=0)
 
     def set_environment(self, env: Environment) -> None:
         """The environment that lights the scene and is reflected, refracted and (with
@@ -358,10 +362,18 @@ class Renderer:
     def _key_dir_world(self) -> np.ndarray:
         return self.env_rotation @ self.env.key_dir.astype(float)
 
+    def _objects_sh(self) -> np.ndarray:
+        """Harmonics of the light on things above the table: the environment above, the
+        table (its mean albedo, lit from above) below."""
+        env = self.env
+        up = np.array([0.0, 0.0, 1.0])
+        table_irradiance = env.irradiance(up) + env.key_rgb * max(float(env.key_dir[2]), 0.0)
+        return env.sh_over(self.table_albedo * table_irradiance / math.pi)
+
     def _lighting_uniforms(self, prog) -> None:
         env = self.env
         _set(prog, "u_world_to_env", self.env_rotation.T)
-        _set_array(prog, "u_sh", env.sh)
+        _set_array(prog, "u_sh", self._objects_sh())
         _set(prog, "u_exposure", float(env.exposure * self.exposure_gain))
         _set(prog, "u_key_dir", self._key_dir_world())
         _set(prog, "u_key_rgb", env.key_rgb.astype(float))
@@ -452,6 +464,7 @@ class Renderer:
             _set(prog, "u_light_matrix", light_matrix)
             _set(prog, "u_shadow_offset_m", 1.5 * self.shadow_texel[1])
             _set(prog, "u_table_irradiance", self.env.irradiance(self.env_rotation.T @ np.array([0.0, 0.0, 1.0])))
+            _set_array(prog, "u_zenith_cones", self.env.zenith_cones)
             _set(prog, "u_shadow_texel", np.array(self.shadow_texel, float))
             _set(prog, "u_shadow_radius", float(min(radius_px, 4.0)))
             _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
@@ -466,7 +479,10 @@ class Renderer:
         tile = 1.0 / TABLE_TILE_M
         self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE),
                           material=self.table_material)
-        model, scale, offset = self._backdrop_model(camera, backdrop_distance_m)
+        # A video frame is a picture behind the scene; the environment is at infinity, so
+        # its backdrop stands behind the whole table (near the far plane).
+        distance = ENV_BACKDROP_DISTANCE_M if self.backdrop_kind == "backdrop_env" else backdrop_distance_m
+        model, scale, offset = self._backdrop_model(camera, distance)
         texture = "overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"
         self._draw_opaque(self.backdrop_kind, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
 
@@ -512,6 +528,7 @@ class Renderer:
         _set(prog, "u_size", np.array([self.width, self.height], float))
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
+        _set(prog, "u_reflection_step_m", REFLECTION_STEP_M)
         self._lighting_uniforms(prog)
         _set(prog, "u_key_dir_view", view[:3, :3] @ self._key_dir_world())
         _set(prog, "u_key_highlight", tone_map(self.env.key_radiance, self.env.exposure * self.exposure_gain))
@@ -553,7 +570,8 @@ class Renderer:
                shading: LiquidShading, backdrop_distance_m: float, shadow_casters=None) -> FrameImages:
         """Render one frame. ``poses`` maps each container to its (4, 4) body -> world pose;
         ``liquid`` is the world-frame liquid surface (None or empty: no liquid, a negative);
-        the backdrop stands ``backdrop_distance_m`` in front of the camera.
+        a video backdrop stands ``backdrop_distance_m`` in front of the camera (the
+        environment's is beyond the table).
         ``shadow_casters``: the containers drawn into the shadow map (default: all; the
         liquid always casts its shadow)."""
         self._check_camera(camera)

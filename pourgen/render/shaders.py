@@ -69,6 +69,12 @@ vec3 env_irradiance(vec3 n_world) {
            + u_sh[8] * (0.546274 * (n.x * n.x - n.y * n.y));
     return max(e, vec3(0.0));
 }
+vec3 radiance_of(vec3 display) {   // the inverse of tone(): the radiance a display value stands for
+    vec3 y = min(display * display, vec3(0.995));
+    vec3 a = 2.43 * y - 2.51;
+    vec3 b = 0.59 * y - 0.03;
+    return (-b - sqrt(b * b - 4.0 * a * (0.14 * y))) / (2.0 * a) / u_exposure;
+}
 vec3 tone(vec3 radiance) {
     vec3 x = radiance * u_exposure;
     vec3 y = clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
@@ -110,6 +116,7 @@ uniform float u_f0;                // Schlick F0 of the coat, 0: matt
 uniform float u_roughness;         // of the coat: how the reflected environment is blurred
 uniform float u_env_lod;           // mip level of u_env matching u_roughness
 uniform vec2 u_cavity;             // containers: rim height and inner radius (body metres), 0: none
+uniform vec3 u_zenith_cones[8];    // mean sky radiance within 11.25, 22.5, ... 90 degrees of the zenith
 in vec3 v_body;
 in vec3 v_world;
 in vec3 v_view;
@@ -173,31 +180,51 @@ void main() {
     vec3 n = normalize(v_normal_world);
     vec3 to_eye = normalize(u_eye_world - v_world);
     float ambient = 1.0;
-#if defined(SURFACE_CONTAINER)
-    if (u_cavity.x > 0.0) {   // inside a cup or bowl the walls hide most of the sky
-        vec3 n_body = transpose(mat3(u_model)) * n;
-        float r = length(v_body.xy);
-        bool inner = dot(n_body.xy, v_body.xy) < -0.3 * r
-                  || (n_body.z > 0.7 && r < u_cavity.y && v_body.z < u_cavity.x - 0.01);
-        if (inner) ambient = mix(0.35, 1.0, exp(-1.2 * max(u_cavity.x - v_body.z, 0.0) / u_cavity.y));
-    }
-#else
+    vec3 seen_wall = vec3(0.0);
+#if !defined(SURFACE_CONTAINER)
     ambient = contact_occlusion(v_world);
 #endif
+    vec3 n_solid = n;
     if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
     vec3 base = albedo;   // sRGB textures: decoded to linear when sampled
     float cos_key = max(dot(n, u_key_dir), 0.0);
     float key = cos_key > 0.0 ? cos_key * key_visibility() : 0.0;
 #if defined(SURFACE_TABLE)
-    vec3 radiance = base / PI * (u_table_irradiance * ambient + u_key_rgb * key);
+    vec3 sky = u_table_irradiance * ambient;
 #else
-    vec3 radiance = base / PI * (env_irradiance(n) * ambient + u_key_rgb * key);
+    vec3 sky = env_irradiance(n);
 #endif
+#if defined(SURFACE_CONTAINER)
+    if (u_cavity.x > 0.0) {   // inside a cup or bowl only the sky through its opening is seen
+        vec3 n_body = transpose(mat3(u_model)) * n_solid;
+        float r = length(v_body.xy);
+        bool inner = dot(n_body.xy, v_body.xy) < -0.3 * r
+                  || (n_body.z > 0.7 && r < u_cavity.y && v_body.z < u_cavity.x - 0.01);
+        if (inner) {
+            // The opening subtends a cone of half-angle a: irradiance pi sin^2(a) times the
+            // mean radiance within it (about the zenith while the container stands upright).
+            float a = atan(u_cavity.y, max(u_cavity.x - v_body.z, 1e-3));
+            float k = clamp(a / 0.19635 - 1.0, 0.0, 6.999);
+            int i = int(k);
+            vec3 cone = mix(u_zenith_cones[i], u_zenith_cones[i + 1], k - float(i));
+            vec3 axis = normalize(mat3(u_model)[2]);
+            float open = sin(a) * sin(a);   // the opening's share of the cosine-weighted hemisphere
+            vec3 through = open * mix(env_irradiance(axis), PI * cone, clamp(axis.z, 0.0, 1.0));
+            // The rest is the inner wall, lit by the same sky and by the key light entering
+            // (about half the wall faces it): one bounce off the wall's own albedo.
+            vec3 wall = through + 0.5 * u_key_rgb * max(dot(axis, u_key_dir), 0.0);
+            sky = through + (1.0 - open) * base * wall;
+            ambient = open;
+            seen_wall = (1.0 - open) * base * wall / PI;   // what the coat reflects instead of the sky
+        }
+    }
+#endif
+    vec3 radiance = base / PI * (sky + u_key_rgb * key);
     if (u_f0 > 0.0) {
         float cos_v = max(dot(n, to_eye), 0.0);
         float m = 1.0 - cos_v;
         float f = u_f0 + (max(1.0 - u_roughness, u_f0) - u_f0) * (m * m) * (m * m) * m;
-        vec3 coat = env_radiance(reflect(-to_eye, n), u_env_lod) * ambient;   // the key light's highlight too
+        vec3 coat = env_radiance(reflect(-to_eye, n), u_env_lod) * ambient + seen_wall;   // the key light's highlight too
         radiance = mix(radiance, coat, f);
     }
     vec3 rgb = tone(radiance);
@@ -287,6 +314,8 @@ uniform mat3 u_view_to_world;
 uniform vec2 u_size;
 uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
+uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
+const int REFLECTION_STEPS = 16;
 uniform vec3 u_key_dir_view;
 uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
@@ -314,9 +343,11 @@ void main() {
     bool has_back = back.w > z_front;
     float z_back = has_back ? min(back.w, z_opaque) : z_front;
 
+    // Light adds up as radiance: what is seen through the liquid (display values of the
+    // opaque pass turned back into radiance) and what it reflects, tone-mapped once.
     vec3 refracted;
 #if !defined(REFRACTION)
-    refracted = texelFetch(u_opaque_color, px, 0).rgb;   // IOR 1: no bending at matched index
+    refracted = radiance_of(texelFetch(u_opaque_color, px, 0).rgb);   // IOR 1: no bending at matched index
 #else
     {
         vec3 t1 = refract(V, N, 1.0 / u_ior);
@@ -331,16 +362,35 @@ void main() {
         vec4 seen = texture(u_opaque_color, uv);
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
-        refracted = surface < 1.0 ? mix(tone(env_radiance(u_view_to_world * t2, 0.0)), seen.rgb, surface) : seen.rgb;
+        refracted = radiance_of(seen.rgb);
+        if (surface < 1.0) refracted = mix(env_radiance(u_view_to_world * t2, 0.0), refracted, surface);
     }
 #endif
-    vec3 rgb = refracted;
 #if defined(REFLECTION)
-    {
-        float cos_i = clamp(-dot(V, N), 0.0, 1.0);
-        float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
-        rgb = mix(rgb, tone(env_radiance(u_view_to_world * reflect(V, N), 0.0)), fresnel);
+    float cos_i = clamp(-dot(V, N), 0.0, 1.0);
+    float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
+    vec3 r = reflect(V, N);
+    vec3 reflected = env_radiance(u_view_to_world * r, 0.0);
+    // What the reflected ray meets first on screen (the far wall of the container the
+    // liquid lies in, say): marched in steps against the opaque distances.
+    for (int i = 1; i <= REFLECTION_STEPS; ++i) {
+        vec3 p = v_view + r * (float(i) * u_reflection_step_m);
+        if (p.z > -0.01) break;   // towards or behind the camera
+        vec2 uv = to_pixel(p) / u_size;
+        if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) break;
+        float z_seen = texture(u_opaque_distance, uv).r;
+        if (-p.z > z_seen && -p.z < z_seen + 2.0 * u_reflection_step_m) {
+            vec4 hit = texture(u_opaque_color, uv);
+            if (hit.a > 0.5) reflected = radiance_of(hit.rgb);
+            break;
+        }
     }
+    refracted = mix(refracted, reflected, fresnel);
+#endif
+#if defined(REFRACTION) || defined(REFLECTION)
+    vec3 rgb = tone(refracted);
+#else
+    vec3 rgb = texelFetch(u_opaque_color, px, 0).rgb;   // nothing bends or reflects: the pixel as it was
 #endif
 #if defined(HIGHLIGHTS)
     {
