@@ -215,8 +215,8 @@ def main() -> None:
         "render_vs_pathtraced_liquid_mae": (ours_mae, "0-255 MAE",
                                             f"inside the visible-liquid mask; {where}; the negative scores "
                                             f"{negative_mae:.1f}, the rest of the image {outside_mae:.1f}"),
-        "negative_vs_pathtraced_liquid_mae": (negative_mae, "0-255 MAE",
-                                              f"the same frames rendered without liquid, inside the same mask; {where}"),
+        "negative_vs_pathtraced_liquid_mae": (negative_mae, "0-255 MAE", "the same frames rendered without "
+                                              f"liquid, inside the same mask; {where}"),
     })
     write_figure(args.figure, rows, per_frame)
 
@@ -234,7 +234,7 @@ def write_figure(path: Path, rows, per_frame) -> None:
         return out
 
     lines = []
-    for (ours, reference, negative, mask), (k, n, ours_mae, neg_mae, _out, _s) in zip(rows, per_frame):
+    for (ours, reference, negative, mask), (k, _n, ours_mae, neg_mae, _out, _s) in zip(rows, per_frame):
         tiles = []
         for img, label in ((ours, f"ours  MAE {ours_mae:.1f}"), (reference, "path-traced (Mitsuba)"),
                            (negative, f"negative  MAE {neg_mae:.1f}")):

@@ -206,7 +206,8 @@ class Environment:
     def sh_over(self, below_rgb: np.ndarray) -> np.ndarray:
         """(9, 3) harmonics of this environment with its lower hemisphere replaced by a
         uniform radiance ``below_rgb`` (3,): what objects standing on a table see."""
-        return (self.sh_above + self.sh_below_unit[:, None] * np.asarray(below_rgb, np.float32)[None]).astype(np.float32)
+        below = self.sh_below_unit[:, None] * np.asarray(below_rgb, np.float32)[None]
+        return (self.sh_above + below).astype(np.float32)
 
     def irradiance(self, normal: np.ndarray) -> np.ndarray:
         """Irradiance (3,) from the environment without its main light on a surface facing ``normal``."""
@@ -285,7 +286,8 @@ def environment_from_radiance(name: str, radiance: np.ndarray) -> Environment:
     e_up_lum = float(e_up @ np.array([0.2126, 0.7152, 0.0722]))
     exposure = TABLE_GREY_TARGET * math.pi / (0.5 * e_up_lum) if e_up_lum > 0 else 1.0
     return Environment(name, rgb, sh.astype(np.float32), sh_above.astype(np.float32),
-                       sh_below_unit.astype(np.float32), zenith_cones.astype(np.float32), key_dir.astype(np.float32), key_rgb.astype(np.float32),
+                       sh_below_unit.astype(np.float32), zenith_cones.astype(np.float32), key_dir.astype(np.float32),
+                       key_rgb.astype(np.float32),
                        (key_rgb / max(key_solid_angle, 1e-6)).astype(np.float32), key_solid_angle, key_spread,
                        exposure)
 

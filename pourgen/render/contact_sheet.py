@@ -18,7 +18,8 @@ def _caption(record: RenderRecord, width: int) -> np.ndarray:
     v = record.meta.get("variables", {})
     text = (f"{record.render_id}  az {v.get('azimuth_deg')} {v.get('pitch')} {v.get('distance_m')} m  "
             f"ior {v.get('ior')}  refl {v.get('reflectivity')}  video {v.get('background_video')}  "
-            f"tex {v.get('pourer_texture')}/{v.get('target_texture')}"
+            f"tex {v.get('pourer_texture')}/{v.get('target_texture')}  env {Path(str(v.get('environment'))).stem} "
+            f"{v.get('environment_rotation_deg')} deg {v.get('exposure_ev')} EV"
             + ("  NEGATIVE" if record.meta.get("negative") else ""))
     strip = np.full((CAPTION_PX, width, 3), 32, np.uint8)
     cv2.putText(strip, text, (4, CAPTION_PX - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (235, 235, 235), 1, cv2.LINE_AA)

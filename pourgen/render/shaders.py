@@ -224,7 +224,8 @@ void main() {
         float cos_v = max(dot(n, to_eye), 0.0);
         float m = 1.0 - cos_v;
         float f = u_f0 + (max(1.0 - u_roughness, u_f0) - u_f0) * (m * m) * (m * m) * m;
-        vec3 coat = env_radiance(reflect(-to_eye, n), u_env_lod) * ambient + seen_wall;   // the key light's highlight too
+        // The reflected environment (the key light's highlight in it), or the inner wall.
+        vec3 coat = env_radiance(reflect(-to_eye, n), u_env_lod) * ambient + seen_wall;
         radiance = mix(radiance, coat, f);
     }
     vec3 rgb = tone(radiance);
