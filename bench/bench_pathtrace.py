@@ -50,6 +50,7 @@ from pourgen.variants import VIEWPOINTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURE = ROOT / "docs" / "render_vs_pathtraced.png"
+FIGURE_SCALE = 0.66  # keeps the figure of six frames near 1.5 MB
 WIDTH, HEIGHT = 400, 300
 LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"  # Debian's libllvm19
 WATER_IOR = 1.33
@@ -153,7 +154,7 @@ def main() -> None:
     results, _, rest = results_path_from_args()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--spp", type=int, default=128, help="path-traced samples per pixel")
-    parser.add_argument("--frames", default="12,18,24", help="frames of the 30-frame synthetic pour")
+    parser.add_argument("--frames", default="8,12,16,20,24,28", help="frames of the 30-frame synthetic pour")
     parser.add_argument("--figure", type=Path, default=FIGURE)
     args = parser.parse_args(rest)
     frames = [int(k) for k in args.frames.split(",")]
@@ -244,7 +245,8 @@ def write_figure(path: Path, rows, per_frame) -> None:
             tiles += [tile, np.full((ours.shape[0], 4, 3), 255, np.uint8)]
         lines += [np.hstack(tiles[:-1]), np.full((4, 3 * ours.shape[1] + 8, 3), 255, np.uint8)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_png(path, np.vstack(lines[:-1]))
+    sheet = np.vstack(lines[:-1])
+    write_png(path, cv2.resize(sheet, None, fx=FIGURE_SCALE, fy=FIGURE_SCALE, interpolation=cv2.INTER_AREA))
     print(f"figure: {path}")
 
 
