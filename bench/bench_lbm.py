@@ -313,8 +313,15 @@ def main() -> None:
             "MLUPS)"))
         out["lbm_free_surface_vs_baseline"] = (fs / base_fs, "ratio", (
             f"{args.baseline_name}: its free-surface step, same rounds ({base_fs:.1f} MLUPS)"))
-        print(f"against the baseline: plain {plain / base_plain:.2f} x, free surface "
-              f"{fs / base_fs:.2f} x")
+        cpu_plain = med(best, "plain_cpu") / med("baseline", "plain_cpu")
+        cpu_fs = med(best, "free_surface_cpu") / med("baseline", "free_surface_cpu")
+        out["lbm_plain_vs_baseline_per_cpu_s"] = (cpu_plain, "ratio", (
+            f"{args.baseline_name}: cell updates per CPU-second of the plain step, same rounds"))
+        out["lbm_free_surface_vs_baseline_per_cpu_s"] = (cpu_fs, "ratio", (
+            f"{args.baseline_name}: cell updates per CPU-second of the free-surface step, "
+            "same rounds"))
+        print(f"against the baseline: plain {plain / base_plain:.2f} x ({cpu_plain:.2f} x per "
+              f"CPU-second), free surface {fs / base_fs:.2f} x ({cpu_fs:.2f} x)")
     record(results, out)
 
 

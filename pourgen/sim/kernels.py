@@ -161,32 +161,31 @@ def eddy_tau(fin, rho, u, fz, tau0, les_c):
     (no strain at all) would otherwise turn into eddy viscosity. The moment form needs
     no equilibrium: sum_q c c feq = rho/3 I + rho u u exactly on D3Q19.
     """
+    # second moments from the sums of reverse pairs (the moments are even in c), the same
+    # sums the collision relaxes
+    pair = ti.Vector.zero(ti.f32, 19)
+    for q in ti.static(range(1, 19, 2)):
+        pair[q] = fin[q] + fin[_OPP[q]]
     sxx = 0.0
     syy = 0.0
     szz = 0.0
     sxy = 0.0
     sxz = 0.0
     syz = 0.0
-    for q in ti.static(range(1, 19)):
+    for q in ti.static(range(1, 19, 2)):
         cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
         if ti.static(cx != 0):
-            sxx += fin[q]
+            sxx += pair[q]
         if ti.static(cy != 0):
-            syy += fin[q]
+            syy += pair[q]
         if ti.static(cz != 0):
-            szz += fin[q]
-        if ti.static(cx * cy == 1):
-            sxy += fin[q]
-        if ti.static(cx * cy == -1):
-            sxy -= fin[q]
-        if ti.static(cx * cz == 1):
-            sxz += fin[q]
-        if ti.static(cx * cz == -1):
-            sxz -= fin[q]
-        if ti.static(cy * cz == 1):
-            syz += fin[q]
-        if ti.static(cy * cz == -1):
-            syz -= fin[q]
+            szz += pair[q]
+        if ti.static(cx * cy != 0):
+            sxy += float(cx * cy) * pair[q]
+        if ti.static(cx * cz != 0):
+            sxz += float(cx * cz) * pair[q]
+        if ti.static(cy * cz != 0):
+            syz += float(cy * cz) * pair[q]
     r3 = rho * (1.0 / 3.0)
     pxx = sxx - r3 - rho * u[0] * u[0]
     pyy = syy - r3 - rho * u[1] * u[1]
@@ -277,7 +276,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
             for q in ti.static(range(1, 19)):
                 p = ti.static(_OPP[q])
                 a, b, c = nb(i, j, k, -_C[q][0], -_C[q][1], -_C[q][2], n, periodic)
-                v = fsrc[a, b, c][q]
+                v = ti.static(fsrc.get_scalar_field(q))[a, b, c]  # one direction's value
                 fin[q] = v
                 if ti.static(free_surface):
                     dm += v - fo[p]
@@ -309,7 +308,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                 elif gas_possible and (fs & L.GAS) != 0:
                     gas_mask |= ti.static(1 << q)
                 else:
-                    v = fsrc[a, b, c][q]
+                    v = ti.static(fsrc.get_scalar_field(q))[a, b, c]
                     fin[q] = v
                     if ti.static(free_surface):
                         has_liquid = True
