@@ -176,12 +176,14 @@ def summarise(per_task: dict[str, dict[int, dict[str, Any]]], curves: dict[int, 
         test = {str(s): per_task[task][s]["test_sequences"] for s in seeds}
         curve = {}
         for name in MODELS:
-            steps = sorted({st for s in seeds for st in curves.get(s, {}).get(task, {}).get(name, {})})
-            if steps:
-                curve[name] = {str(st): {key: _stats([curves[s][task][name].get(st, {}).get(key) for s in seeds])
-                                         for key in ("ap", "memory_ap")
-                                         if any(key in curves[s][task][name].get(st, {}) for s in seeds)}
-                               for st in steps}
+            points = {s: curves.get(s, {}).get(task, {}).get(name, {}) for s in seeds}  # {seed: {step: scores}}
+            steps = sorted({st for by_step in points.values() for st in by_step})
+            curve[name] = {str(st): {key: _stats([points[s].get(st, {}).get(key) for s in seeds])
+                                     for key in ("ap", "memory_ap")
+                                     if any(key in points[s].get(st, {}) for s in seeds)}
+                           for st in steps}
+            if not curve[name]:
+                del curve[name]
         summary["tasks"][task] = {"seeds": seeds, "scores": out, "paired": pairs, "curve": curve,
                                   "test_sequences": test,
                                   "frames": [per_task[task][s]["frames"] for s in seeds]}

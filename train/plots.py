@@ -114,7 +114,7 @@ def plot_curves(curves: dict[str, dict[str, dict[str, dict[str, dict]]]], path: 
         ax.set_ylabel("test AP, slack 0")
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6, loc="lower right", framealpha=0.7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
