@@ -126,6 +126,8 @@ class SimConfig:
     checkpoint_every: int = setting(30, doc="frames between checkpoints (0: none)", lo=0)
     from_dataset: str = setting("", key="from", doc="a dataset folder to take the simulations from "
                                 "instead of simulating (read only; relative to the config file)")
+    surface_tension_n_m: float = setting(0.072, doc="surface tension of the liquid, N/m "
+                                         "(water 0.072; 0 turns it off)", lo=0.0, hi=1.0)
 
     def __post_init__(self) -> None:
         _check(self, "sim")

@@ -7,6 +7,10 @@ that this speed maps to ``lattice_speed_limit`` (a Mach-number limit: the LBM is
 compressible, with errors growing as the lattice speed squared, and unstable towards the
 lattice speed of sound 1/sqrt(3) ~ 0.577). Settings that would be unstable or meaningless
 in float32 are refused with a :class:`pourgen.errors.UserError` that says why.
+
+Mass is measured in units of the liquid's density times a cell volume, so the lattice
+surface tension is sigma dt^2 / (rho dx^3) and a lattice pressure p (= rho_lattice / 3)
+is p rho dx^2 / dt^2 in pascals.
 """
 
 from __future__ import annotations
@@ -27,6 +31,9 @@ MAX_TAU = 10.0
 #: under this, or the artificial compressibility distorts the liquid's volume.
 MAX_HYDROSTATIC_DENSITY_VARIATION = 0.1
 MIN_CELLS = 8
+#: water at room temperature (N/m, kg/m^3)
+WATER_SURFACE_TENSION_N_M = 0.072
+WATER_DENSITY_KG_M3 = 998.0
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,8 @@ class Units:
         gravity_m_s2: magnitude of gravity, acting along -z.
         speed_scale_m_s: the SI speed that maps to ``lattice_speed_limit``.
         lattice_speed_limit: the lattice speed given to ``speed_scale_m_s``.
+        surface_tension_n_m: surface tension of the liquid against air, N/m (0: none).
+        density_kg_m3: the liquid's density (converts surface tension and pressure).
     """
 
     dx_m: float
@@ -50,6 +59,8 @@ class Units:
     gravity_m_s2: float = 9.81
     speed_scale_m_s: float = 1.0
     lattice_speed_limit: float = 0.1
+    surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M
+    density_kg_m3: float = WATER_DENSITY_KG_M3
 
     def __post_init__(self) -> None:
         if not (self.dx_m > 0 and self.dt_s > 0):
@@ -87,6 +98,19 @@ class Units:
                 f"density vary by {100 * variation:.1f} % over the domain height (more than "
                 f"{100 * MAX_HYDROSTATIC_DENSITY_VARIATION:.0f} %): the lattice is too "
                 "compressible; raise max_speed_m_s or lower the lattice speed limit")
+        if not self.surface_tension_n_m >= 0:
+            raise UserError(f"surface tension must be >= 0 N/m (0 turns it off), got "
+                            f"{self.surface_tension_n_m}")
+        if not self.density_kg_m3 > 0:
+            raise UserError(f"liquid density must be positive, got {self.density_kg_m3} kg/m^3")
+        limit = self.capillary_dt_limit_s
+        if self.dt_s >= limit:
+            raise UserError(
+                f"surface tension {self.surface_tension_n_m:g} N/m needs a step under "
+                f"{limit:.3g} s at {self.dx_m * 1e3:.3g} mm cells (capillary limit "
+                f"sqrt(rho dx^3 / (2 pi sigma)), Brackbill et al. 1992; capillary waves "
+                f"of the grid scale would be unstable), the step is {self.dt_s:.3g} s: raise "
+                "max_speed_m_s (smaller steps), coarsen the grid or lower the surface tension")
 
     @classmethod
     def from_resolution(
@@ -98,6 +122,8 @@ class Units:
         gravity_m_s2: float = 9.81,
         lattice_speed_limit: float = 0.1,
         free_fall_height_m: float | None = None,
+        surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M,
+        density_kg_m3: float = WATER_DENSITY_KG_M3,
     ) -> Units:
         """Choose dx from the longest side and dt from the fastest expected speed.
 
@@ -113,6 +139,8 @@ class Units:
             gravity_m_s2: gravity magnitude (along -z).
             lattice_speed_limit: lattice speed given to the speed scale.
             free_fall_height_m: height over which liquid may fall freely; 0 to ignore.
+            surface_tension_n_m: surface tension, N/m (0: none).
+            density_kg_m3: the liquid's density.
         """
         if len(domain_m) != 3 or not all(float(v) > 0 for v in domain_m):
             raise UserError(f"domain size must be three positive lengths in metres, got {domain_m}")
@@ -132,7 +160,9 @@ class Units:
         dt = lattice_speed_limit * dx / speed
         return cls(dx_m=dx, dt_s=dt, shape=shape, viscosity_m2_s=float(viscosity_m2_s),
                    gravity_m_s2=float(gravity_m_s2), speed_scale_m_s=speed,
-                   lattice_speed_limit=float(lattice_speed_limit))
+                   lattice_speed_limit=float(lattice_speed_limit),
+                   surface_tension_n_m=float(surface_tension_n_m),
+                   density_kg_m3=float(density_kg_m3))
 
     # lattice values -----------------------------------------------------------------
     @property
@@ -149,6 +179,20 @@ class Units:
     def gravity_lattice(self) -> float:
         """Gravity magnitude in cells/step^2."""
         return self.gravity_m_s2 * self.dt_s**2 / self.dx_m
+
+    @property
+    def surface_tension_lattice(self) -> float:
+        """Surface tension in lattice units: sigma dt^2 / (rho dx^3)."""
+        return self.surface_tension_n_m * self.dt_s**2 / (self.density_kg_m3 * self.dx_m**3)
+
+    @property
+    def capillary_dt_limit_s(self) -> float:
+        """The largest stable step for this surface tension, seconds (inf without):
+        sqrt(rho dx^3 / (2 pi sigma)) (Brackbill et al. 1992)."""
+        if self.surface_tension_n_m == 0:
+            return math.inf
+        return math.sqrt(self.density_kg_m3 * self.dx_m**3
+                         / (2.0 * math.pi * self.surface_tension_n_m))
 
     @property
     def domain_m(self) -> tuple[float, float, float]:
@@ -184,6 +228,10 @@ class Units:
         """Whole steps covering ``duration_s`` (rounded to nearest)."""
         return int(round(duration_s / self.dt_s))
 
+    def to_si_pressure(self, p_lattice):
+        """Lattice pressure (density / 3) -> pascals."""
+        return p_lattice * self.density_kg_m3 * self.dx_m**2 / self.dt_s**2
+
     def to_si_volume(self, cells):
         """cells (cell volumes) -> m^3."""
         return cells * self.dx_m**3
@@ -195,7 +243,7 @@ class Units:
                 f"grid {nx}x{ny}x{nz}, tau = {self.tau:.6f}, "
                 f"nu = {self.nu_lattice:.3g} cells^2/step, g = {self.gravity_lattice:.3g} "
                 f"cells/step^2, {self.speed_scale_m_s:.3g} m/s = {self.lattice_speed_limit:g} "
-                "cells/step")
+                f"cells/step, sigma = {self.surface_tension_lattice:.3g}")
 
     def as_dict(self) -> dict:
         """Plain values for a record's meta.json."""
@@ -205,4 +253,6 @@ class Units:
             "speed_scale_m_s": self.speed_scale_m_s,
             "lattice_speed_limit": self.lattice_speed_limit, "tau": self.tau,
             "nu_lattice": self.nu_lattice, "gravity_lattice": self.gravity_lattice,
+            "surface_tension_n_m": self.surface_tension_n_m, "density_kg_m3": self.density_kg_m3,
+            "surface_tension_lattice": self.surface_tension_lattice,
         }

@@ -153,4 +153,6 @@ VALIDATION_CASES = {
     "sloshing": "a closed box released from a tilted surface: mass and surface height over time",
     "dam-break": "a water column (width a, height 2a) collapsing on a dry floor, against Martin & Moyce (1952)",
     "poiseuille": "gravity-driven channel flow between plates against the analytic parabola",
+    "laplace": "a drop at rest without gravity: pressure jump against Laplace's 2 sigma / R, spurious currents",
+    "capillary-wave": "a standing capillary-gravity wave: frequency against omega^2 = g k + sigma k^3 / rho",
 }

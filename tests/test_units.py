@@ -51,3 +51,42 @@ def test_as_dict_is_plain():
     u = Units.from_resolution((0.1, 0.1, 0.1), 16, max_speed_m_s=1.0)
     d = u.as_dict()
     assert d["shape"] == [16, 16, 16] and d["dx_m"] == u.dx_m and d["tau"] == u.tau
+
+
+def test_surface_tension_in_lattice_units():
+    """sigma dt^2 / (rho dx^3): mass in units of rho dx^3, so a lattice pressure times
+    rho dx^2 / dt^2 is pascals; water's 0.072 N/m by default, 0 turns it off."""
+    u = Units.from_resolution((0.01, 0.01, 0.01), 32, max_speed_m_s=1.0, free_fall_height_m=0.0)
+    assert u.surface_tension_n_m == 0.072 and u.density_kg_m3 == 998.0
+    assert u.surface_tension_lattice == pytest.approx(0.072 * u.dt_s**2 / (998.0 * u.dx_m**3))
+    # the Laplace jump of a drop of R cells, in lattice pressure, is 2 sigma_lattice / R
+    r_cells = 8.0
+    jump_pa = u.to_si_pressure(2 * u.surface_tension_lattice / r_cells)
+    assert jump_pa == pytest.approx(2 * 0.072 / u.to_si_length(r_cells))
+    d = u.as_dict()
+    assert d["surface_tension_n_m"] == 0.072 and d["surface_tension_lattice"] > 0
+    off = Units.from_resolution((0.01, 0.01, 0.01), 32, max_speed_m_s=1.0,
+                                free_fall_height_m=0.0, surface_tension_n_m=0.0)
+    assert off.surface_tension_lattice == 0.0 and off.capillary_dt_limit_s == math.inf
+
+
+def test_capillary_time_step_limit_is_enforced():
+    """dt < sqrt(rho dx^3 / (2 pi sigma)) (Brackbill et al. 1992): 0.1 mm cells at a
+    speed scale of 1 cm/s (no gravity) take 1 ms steps, over the 0.047 ms limit for water."""
+    args = {"domain_m": (0.0032, 0.0032, 0.0032), "cells_longest": 32, "max_speed_m_s": 0.01,
+            "free_fall_height_m": 0.0, "gravity_m_s2": 0.0}
+    with pytest.raises(UserError, match=r"capillary limit sqrt\(rho dx\^3 / \(2 pi sigma\)\)") as err:
+        Units.from_resolution(**args)
+    message = str(err.value)
+    assert "\n" not in message and "raise max_speed_m_s" in message and "surface tension" in message
+    limit = math.sqrt(998.0 * 1e-4**3 / (2 * math.pi * 0.072))
+    assert f"{limit:.3g} s" in message
+    # the same grid without surface tension, or with steps under the limit, is accepted
+    Units.from_resolution(**args, surface_tension_n_m=0.0)
+    ok = Units.from_resolution(**dict(args, max_speed_m_s=0.5))
+    assert ok.dt_s < ok.capillary_dt_limit_s
+
+
+def test_negative_surface_tension_is_refused():
+    with pytest.raises(UserError, match="surface tension must be >= 0"):
+        Units.from_resolution((0.1, 0.1, 0.1), 16, max_speed_m_s=1.0, surface_tension_n_m=-0.01)

@@ -26,6 +26,7 @@ The two agree to float32 rounding: the compiler schedules their arithmetic diffe
 
 import taichi as ti
 
+from pourgen.sim import curvature as C
 from pourgen.sim import lattice as L
 
 _C = L.C
@@ -141,12 +142,17 @@ def interior(flag: ti.template()):
 
 
 @ti.func
-def gas_density(i, j, k):
+def gas_density(i, j, k, curv: ti.template(), sigma, tension: ti.template()):
     """Gas density the atmospheric reconstruction imposes at interface cell (i, j, k):
-    the atmosphere's (1, the reference density). The one place a pressure jump across
-    the surface (surface tension: rho_A = 1 + 3 sigma kappa) enters the free-surface
-    boundary condition."""
-    return 1.0
+    the atmosphere's (1, the reference density), plus the Laplace pressure jump of
+    surface tension, 3 sigma kappa (p = rho / 3; lattice surface tension ``sigma``,
+    curvature ``curv`` from :mod:`pourgen.sim.curvature`, > 0 where the liquid is convex).
+    The one place a pressure jump across the surface enters the free-surface boundary
+    condition; without ``tension`` the curvature is not read."""
+    rho = 1.0
+    if ti.static(tension):
+        rho += 3.0 * sigma * curv[i, j, k]
+    return rho
 
 
 @ti.func
@@ -257,7 +263,8 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                          bulk: ti.template(), mass: ti.template(), massex: ti.template(),
                          phi: ti.template(), rho_out: ti.template(), wall_u: ti.template(),
                          bad: ti.template(), step, tau0, les_c, g, les: ti.template(),
-                         free_surface: ti.template(), periodic: ti.template()):
+                         free_surface: ti.template(), periodic: ti.template(), curv: ti.template(),
+                         sigma, tension: ti.template()):
     """One cell of :func:`stream_collide`."""
     fl = flag[i, j, k]
     if fl & (L.FLUID | L.INTERFACE):
@@ -324,7 +331,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
             if gas_mask != 0:
                 # gas side: reconstruct from the gas density (Koerner et al. 2005)
                 _, u_o = fluid_velocity(fo, g)
-                fa = feq(gas_density(i, j, k), u_o)
+                fa = feq(gas_density(i, j, k, curv, sigma, tension), u_o)
                 for q in ti.static(range(1, 19)):
                     p = ti.static(_OPP[q])
                     if gas_mask & ti.static(1 << q):
@@ -367,8 +374,12 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
 def stream_collide(fsrc: F19, fdst: F19, flag: U8, bulk: U8, mass: F32, massex: F32,
                    phi: F32, rho_out: F32, wall_u: V3, bad: I32, step: ti.i32, tau0: ti.f32,
                    les_c: ti.f32, g: ti.f32, les: ti.template(), free_surface: ti.template(),
-                   periodic: ti.template(), loop3d: ti.template()):
+                   periodic: ti.template(), loop3d: ti.template(), curv: F32, sigma: ti.f32,
+                   tension: ti.template()):
     """Pull-stream ``fsrc`` into ``fdst`` and collide; mass exchange.
+
+    With ``tension``, the gas side of interface cells is rebuilt at :func:`gas_density` of
+    the curvature ``curv`` and the lattice surface tension ``sigma``.
 
     The two buffers are separate fields passed as templates, so both parities are
     compiled with constant addresses. A density out of range (or NaN) writes the lowest
@@ -378,13 +389,14 @@ def stream_collide(fsrc: F19, fdst: F19, flag: U8, bulk: U8, mass: F32, massex: 
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
             _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi, rho_out,
-                                 wall_u, bad, step, tau0, les_c, g, les, free_surface, periodic)
+                                 wall_u, bad, step, tau0, les_c, g, les, free_surface, periodic,
+                                 curv, sigma, tension)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
                 _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi,
                                      rho_out, wall_u, bad, step, tau0, les_c, g, les,
-                                     free_surface, periodic)
+                                     free_surface, periodic, curv, sigma, tension)
 
 
 @ti.kernel

@@ -118,7 +118,8 @@ def collision_mesh(container: Container, preset: Preset):
     return grown_mesh(container.mesh, preset.wall_margin_cells * dx, dx / 4.0)
 
 
-def frame_units(scene: PourScene, preset: Preset, fps: int) -> tuple[Units, int]:
+def frame_units(scene: PourScene, preset: Preset, fps: int,
+                surface_tension_n_m: float = 0.072) -> tuple[Units, int]:
     """Units whose step divides a frame exactly, and the steps per frame.
 
     The step is the largest that keeps the free-fall speed from the lip under the preset's
@@ -132,6 +133,7 @@ def frame_units(scene: PourScene, preset: Preset, fps: int) -> tuple[Units, int]
         domain_m=tuple(float(v) for v in scene.domain_hi_m - scene.domain_lo_m),
         cells_longest=max(scene.shape), max_speed_m_s=speed,
         lattice_speed_limit=preset.lattice_speed_limit, free_fall_height_m=0.0,
+        surface_tension_n_m=surface_tension_n_m,
     )
     if units.shape != scene.shape or not math.isclose(units.dx_m, scene.dx_m, rel_tol=1e-9):
         raise RuntimeError(f"units grid {units.shape} does not match the scene's {scene.shape}")
@@ -154,7 +156,7 @@ class _Run:
 
         fps = config.fps
         self.scene, self.preset, self.fps = scene, preset, fps
-        self.units, self.steps_per_frame = frame_units(scene, preset, fps)
+        self.units, self.steps_per_frame = frame_units(scene, preset, fps, config.surface_tension_n_m)
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
         s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky)

@@ -7,7 +7,9 @@ Method (Koerner et al. 2005; Thuerey 2007; the kernel split follows Lehmann's Fl
 * ``stream_collide``: pull the distributions; from solid neighbours by moving-wall
   bounce-back (f_q = f_opp + 6 w_q rho (c_q . u_wall), rho the cell's density), from gas
   neighbours reconstructed from the gas density rho_A (f_q = feq_q(rho_A, u) +
-  feq_opp(rho_A, u) - f_opp; rho_A = 1, the atmosphere, see ``kernels.gas_density``).
+  feq_opp(rho_A, u) - f_opp; rho_A = 1, the atmosphere, plus the Laplace jump of surface
+  tension 3 sigma (1/R1 + 1/R2) with the curvature from the fill field, computed before
+  each step by :mod:`pourgen.sim.curvature`; see ``kernels.gas_density``).
   Mass moves across every fluid/interface link as the difference of the two distributions
   travelling along it, weighted by the mean fill for interface-interface links, and
   excess mass handed out in the previous step is gathered. TRT collision (magic parameter
@@ -53,7 +55,8 @@ try:
 except ImportError as exc:  # pragma: no cover - depends on the install
     raise UserError("the solver needs taichi: pip install 'pourgen[sim]'") from exc
 
-from pourgen.sim import kernels as K  # noqa: E402  (after the taichi check)
+from pourgen.sim import curvature as C  # noqa: E402  (after the taichi check)
+from pourgen.sim import kernels as K  # noqa: E402
 
 ARCHES = ("auto", "cpu", "cuda", "vulkan")
 _TAICHI_ARCH: str | None = None
@@ -165,6 +168,8 @@ class FreeSurfaceLBM:
         self._tau0 = float(units.tau)
         self._g = float(units.gravity_lattice)
         self._les_c = 18.0 * self.smagorinsky**2
+        # surface tension (lattice) acts only at a free surface
+        self._sigma = float(units.surface_tension_lattice) if self.free_surface else 0.0
         nx, ny, nz = self.shape
         fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa)
         weakref.finalize(self, _release_fields, fields)
@@ -174,6 +179,7 @@ class FreeSurfaceLBM:
         self._mass, self._massex = fields.mass, fields.massex
         self._phi, self._rho = fields.phi, fields.rho
         self._wall_u, self._bad = fields.wall_u, fields.bad
+        self._normal, self._curv = fields.normal, fields.curv
         self._cur = 0  # which of the two buffers in _f holds the current distributions
         self.steps = 0
         self._started = False
@@ -328,12 +334,17 @@ class FreeSurfaceLBM:
         """
         self._start()
         per = self.periodic
+        tension = self._sigma > 0.0
         for _ in range(int(n)):
             src, dst = self._f[self._cur], self._f[1 - self._cur]
+            if tension:
+                C.normals(self._flag, self._phi, self._normal, per, self.loop3d)
+                C.curvatures(self._flag, self._normal, self._curv, per, self.loop3d)
             K.stream_collide(src, dst, self._flag, self._bulk, self._mass, self._massex,
                              self._phi, self._rho, self._wall_u, self._bad, self.steps + 1,
                              self._tau0, self._les_c, self._g, self._les_c > 0.0,
-                             self.free_surface, per, self.loop3d)
+                             self.free_surface, per, self.loop3d, self._curv, self._sigma,
+                             tension)
             if self.free_surface:
                 K.surface_1(self._flag, per, self.loop3d)
                 K.surface_2(dst, self._flag, self._rho, self._g, per, self.loop3d)
@@ -565,6 +576,8 @@ class _Fields:
     rho: object  # (X, Y, Z) float32 density
     wall_u: object  # (X, Y, Z) x 3 float32 wall velocity of solid cells
     bad: object  # (1,) int32: first step that blew up, or _NO_BLOW_UP
+    normal: object  # (X, Y, Z) x 3 float32 interface normal (curvature scratch)
+    curv: object  # (X, Y, Z) float32 interface curvature, 1/cell
 
 
 #: released field sets by padded shape. Taichi compiles a kernel per field it is given
@@ -596,9 +609,13 @@ def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
         fb.dense(ti.ijk, shape).place(field)
     bad = ti.field(ti.i32)
     fb.dense(ti.i, 1).place(bad)
+    normal = ti.Vector.field(3, ti.f32)
+    curv = ti.field(ti.f32)
+    fb.dense(ti.ijk, shape).place(normal)
+    fb.dense(ti.ijk, shape).place(curv)
     fb.finalize()
     return _Fields(key, tuple(bufs), flag, obst, transit, bulk, mass, massex, phi, rho, wall_u,
-                   bad)
+                   bad, normal, curv)
 
 
 def _release_fields(fields: _Fields) -> None:

@@ -11,6 +11,12 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
   released at t = 0; the leading edge against Martin & Moyce (1952).
 * ``poiseuille``: body-force-driven channel flow between two walls (plain LBM) against
   the parabolic profile u(x) = g x (H - x) / (2 nu).
+* ``laplace``: a drop at rest without gravity; the pressure jump inside minus outside
+  against Laplace's 2 sigma / R, and the spurious currents around it.
+* ``capillary-wave``: a standing capillary-gravity wave on a deep layer; its frequency
+  against the linear dispersion relation omega^2 = (g k + sigma k^3 / rho) tanh(k h).
+
+The free-surface cases run with the surface tension of water (the solver's default).
 
 Each returns a dict of figures (also in ``meta.json``).
 """
@@ -27,7 +33,7 @@ import numpy as np
 
 from pourgen.errors import UserError
 
-CASES = ("still-water", "sloshing", "dam-break", "poiseuille")
+CASES = ("still-water", "sloshing", "dam-break", "poiseuille", "laplace", "capillary-wave")
 SIZES = ("small", "full")
 
 #: Martin, J. C. & Moyce, W. J. (1952). Part IV. An experimental study of the collapse of
@@ -50,7 +56,7 @@ def run_case(case: str, out_dir: Path, size: str = "small", arch: str = "auto") 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fn = {"still-water": _still_water, "sloshing": _sloshing, "dam-break": _dam_break,
-          "poiseuille": _poiseuille}[case]
+          "poiseuille": _poiseuille, "laplace": _laplace, "capillary-wave": _capillary_wave}[case]
     t0 = time.perf_counter()
     figures, meta = fn(out_dir, size, arch)
     meta.update({"case": case, "size": size, "wall_time_s": time.perf_counter() - t0,
@@ -325,3 +331,171 @@ def _poiseuille(out: Path, size: str, arch: str):
     figures = {"profile_rel_l2_error": err, "u_max_m_s": float(uz.max()),
                "u_max_analytic_m_s": u_max, "steps": s.steps}
     return figures, {"units": units.as_dict(), "gap_m": gap}
+
+
+# ---------------------------------------------------------------------- Laplace drop
+def _sphere_fill(shape: tuple, centre_cells: np.ndarray, radius_cells: float,
+                 samples: int = 4) -> np.ndarray:
+    """(nx, ny, nz) share of each cell inside a sphere (``samples``^3 points per cell)."""
+    axes = [(np.arange(n * samples) + 0.5) / samples - c for n, c in zip(shape, centre_cells)]
+    out = np.zeros(shape, dtype=np.float64)
+    for i in range(shape[0]):  # one x-slab of cells at a time keeps the sample grid small
+        x = axes[0][i * samples:(i + 1) * samples]
+        r2 = (x[:, None, None] ** 2 + axes[1][None, :, None] ** 2
+              + axes[2][None, None, :] ** 2)
+        inside = (r2 < radius_cells**2).reshape(samples, shape[1], samples, shape[2], samples)
+        out[i] = inside.mean(axis=(0, 2, 4))
+    return out
+
+
+def _laplace(out: Path, size: str, arch: str):
+    """A drop of water's surface tension at rest, no gravity, in a closed box.
+
+    The drop starts at the atmospheric density and breathes acoustically before it
+    settles (viscosity 1e-5 m^2/s, ten times water's, so that it settles in a few
+    thousand steps; the Laplace pressure does not depend on viscosity). The pressure jump
+    is the mean over the second half of the run of the inside density (fluid cells within
+    R / 2 of the centre) minus the gas's, converted to pascals; R is the drop's equivalent
+    radius from its liquid volume at the end.
+    """
+    from pourgen.units import Units
+
+    radius_cells, n, steps = (8, 24, 4000) if size == "small" else (16, 44, 12000)
+    radius_m = 1e-3
+    sigma, nu = 0.072, 1e-5
+    dx = radius_m / radius_cells
+    units = Units.from_resolution((n * dx,) * 3, n, max_speed_m_s=1.0, viscosity_m2_s=nu,
+                                  gravity_m_s2=0.0, free_fall_height_m=0.0,
+                                  surface_tension_n_m=sigma)
+    s = _solver(units, arch)
+    centre = np.full(3, n / 2.0)
+    s.add_liquid_fill(_sphere_fill(units.shape, centre, radius_cells))
+    m0 = s.total_mass()
+    cell = np.stack(np.meshgrid(*(np.arange(k) + 0.5 for k in units.shape), indexing="ij"), -1)
+    samples = 80
+    per = steps // samples
+    rows = []
+    for i in range(samples + 1):
+        rho = s.density()
+        fill = s.fill_fraction()
+        com = (cell * fill[..., None]).reshape(-1, 3).sum(0) / fill.sum()
+        req = (3.0 * fill.sum(dtype=np.float64) / (4.0 * math.pi)) ** (1.0 / 3.0)
+        inner = (s.cell_types() == 1) & (np.linalg.norm(cell - com, axis=-1) < req / 2)
+        jump = units.to_si_pressure((float(rho[inner].mean()) - 1.0) / 3.0)
+        speed = float(np.linalg.norm(s.velocity_m_s(), axis=-1).max())
+        rows.append((s.time_s, jump, speed, req * dx, (s.total_mass() - m0) / m0))
+        if i < samples:
+            s.step(per)
+    _write_csv(out / "laplace.csv", ["t_s", "pressure_jump_pa", "max_speed_m_s",
+                                      "equivalent_radius_m", "mass_drift"], rows)
+    arr = np.array(rows)
+    settled = arr[len(arr) // 2:]
+    r_eq = float(arr[-1, 3])
+    laplace = 2.0 * sigma / r_eq
+    jump = float(settled[:, 1].mean())
+    speed = float(settled[-1, 2])
+    plt = _pyplot()
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.4))
+    ax[0].plot(arr[:, 0] * 1e3, arr[:, 1], label="LBM, inside minus outside")
+    ax[0].axhline(laplace, color="k", ls=":", lw=0.8, label="Laplace 2 sigma / R")
+    ax[0].axvspan(settled[0, 0] * 1e3, settled[-1, 0] * 1e3, color="0.9", label="averaged")
+    ax[0].set_xlabel("t [ms]")
+    ax[0].set_ylabel("pressure jump [Pa]")
+    ax[0].legend(fontsize=7)
+    ax[1].semilogy(arr[:, 0] * 1e3, arr[:, 2] * 1e3)
+    ax[1].set_xlabel("t [ms]")
+    ax[1].set_ylabel("largest speed [mm/s]")
+    fig.suptitle(f"drop of R = {r_eq * 1e3:.3f} mm ({radius_cells} cells): jump {jump:.1f} Pa, "
+                 f"Laplace {laplace:.1f} Pa ({(jump - laplace) / laplace:+.1%})", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "laplace.png", dpi=120)
+    plt.close(fig)
+    figures = {"pressure_jump_pa": jump, "laplace_pa": laplace,
+               "pressure_rel_error": (jump - laplace) / laplace,
+               "pressure_jump_std_pa": float(settled[:, 1].std()),
+               "max_speed_m_s": speed,
+               "spurious_capillary_number": speed * nu * units.density_kg_m3 / sigma,
+               "max_abs_mass_drift": float(np.abs(arr[:, 4]).max()), "steps": s.steps}
+    meta = {"radius_m": r_eq, "nominal_radius_m": radius_m, "radius_cells": radius_cells,
+            "surface_tension_n_m": sigma, "pressure_jump_pa": jump, "max_speed_m_s": speed,
+            "viscosity_m2_s": nu, "units": units.as_dict(), "smagorinsky": s.smagorinsky}
+    return figures, meta
+
+
+# ---------------------------------------------------------------------- capillary wave
+def _capillary_wave(out: Path, size: str, arch: str):
+    """A standing wave of wavelength 1 cm (capillary and gravity terms about 3 : 1) on
+    water half a wavelength deep, periodic along x and y, released from rest with an
+    amplitude of 1 % of the wavelength (k a = 0.063: linear). The surface height per
+    column (its total fill) is projected onto cos(k x); the period is the mean spacing of
+    that amplitude's zero crossings, times two, over about three periods.
+    """
+    from pourgen.units import Units
+
+    cells = 64 if size == "small" else 128
+    wavelength, g, sigma, nu, rho = 0.01, 9.81, 0.072, 1e-6, 998.0
+    depth, amp = wavelength / 2, 0.02 * wavelength
+    k = 2 * math.pi / wavelength
+    omega2 = (g * k + sigma / rho * k**3) * math.tanh(k * depth)
+    omega = math.sqrt(omega2)
+    period_theory = 2 * math.pi / omega
+    dx = wavelength / cells
+    height = depth + wavelength / 4
+    units = Units.from_resolution((wavelength, 2 * dx, height), cells, max_speed_m_s=0.5,
+                                  viscosity_m2_s=nu, gravity_m_s2=g, free_fall_height_m=0.0,
+                                  surface_tension_n_m=sigma, density_kg_m3=rho)
+    s = _solver(units, arch, periodic=(True, True, False))
+    nx, ny, nz = units.shape
+    x = (np.arange(nx) + 0.5) * dx
+    z_lo = np.arange(nz) * dx
+    surface = depth + amp * np.cos(k * x)  # (nx,)
+    fill = np.clip((surface[:, None] - z_lo[None, :]) / dx, 0.0, 1.0)  # (nx, nz)
+    s.add_liquid_fill(np.broadcast_to(fill[:, None, :], units.shape))
+    m0 = s.total_mass()
+    duration = 3.25 * period_theory
+    samples = 160
+    per = max(1, units.steps_for(duration) // samples)
+    mode = np.cos(k * x)
+    rows = []
+    for i in range(samples + 1):
+        h = _column_height(s.fill_fraction(), dx).mean(axis=1)
+        rows.append((s.time_s, float(2.0 * np.mean((h - h.mean()) * mode)),
+                     (s.total_mass() - m0) / m0))
+        if i < samples:
+            s.step(per)
+    _write_csv(out / "capillary_wave.csv", ["t_s", "amplitude_m", "mass_drift"], rows)
+    arr = np.array(rows)
+    t, a = arr[:, 0], arr[:, 1]
+    sign = np.sign(a)
+    idx = np.nonzero(sign[:-1] * sign[1:] < 0)[0]
+    crossings = t[idx] - a[idx] * (t[idx + 1] - t[idx]) / (a[idx + 1] - a[idx])
+    period = float(2.0 * np.mean(np.diff(crossings))) if len(crossings) >= 2 else float("nan")
+    omega_sim = 2 * math.pi / period
+    # amplitude decay: a line through the log of the peaks between crossings
+    peaks = [np.abs(a[lo:hi + 1]).max() for lo, hi in zip(idx[:-1], idx[1:])]
+    peak_t = [t[lo + int(np.argmax(np.abs(a[lo:hi + 1])))] for lo, hi in zip(idx[:-1], idx[1:])]
+    damping = float(-np.polyfit(peak_t, np.log(peaks), 1)[0]) if len(peaks) >= 2 else float("nan")
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.plot(t * 1e3, a * 1e6, label="LBM, cos(kx) amplitude")
+    tt = np.linspace(0, t[-1], 600)
+    ax.plot(tt * 1e3, amp * np.cos(omega * tt) * np.exp(-2 * nu * k**2 * tt) * 1e6, "k:", lw=0.8,
+            label="linear theory")
+    ax.set_xlabel("t [ms]")
+    ax.set_ylabel("amplitude [um]")
+    ax.legend(fontsize=7)
+    ax.set_title(f"capillary-gravity wave, lambda = 1 cm ({cells} cells): omega {omega_sim:.1f} "
+                 f"rad/s, theory {omega:.1f} ({(omega_sim - omega) / omega:+.1%})", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "capillary_wave.png", dpi=120)
+    plt.close(fig)
+    figures = {"omega_rad_s": omega_sim, "omega_theory_rad_s": omega,
+               "omega_rel_error": (omega_sim - omega) / omega,
+               "omega_gravity_only_rad_s": math.sqrt(g * k * math.tanh(k * depth)),
+               "damping_1_s": damping, "damping_theory_1_s": 2 * nu * k**2,
+               "max_abs_mass_drift": float(np.abs(arr[:, 2]).max()), "steps": s.steps}
+    meta = {"wavelength_m": wavelength, "depth_m": depth, "amplitude_m": amp,
+            "surface_tension_n_m": sigma, "density_kg_m3": rho, "viscosity_m2_s": nu,
+            "gravity_m_s2": g, "period_theory_s": period_theory, "units": units.as_dict(),
+            "smagorinsky": s.smagorinsky}
+    return figures, meta

@@ -67,8 +67,42 @@ def test_still_water_case_writes_its_figures(tmp_path):
         "t_s", "max_speed_m_s", "surface_drift_m", "mass_drift"]
 
 
+def test_laplace_pressure_of_a_drop(tmp_path):
+    """A drop of 8 cells radius at rest, no gravity: the jump inside minus outside within
+    10 % of 2 sigma / R (measured +0.6 %), spurious currents (measured 7.9 mm/s) small
+    against the capillary speed sqrt(sigma / (rho R)) = 0.27 m/s, mass to float32 rounding."""
+    fig = validate.run_case("laplace", tmp_path, size="small", arch="cpu")
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["surface_tension_n_m"] == pytest.approx(0.072)
+    assert meta["radius_m"] == pytest.approx(1e-3, rel=0.01)
+    assert meta["radius_m"] / meta["units"]["dx_m"] >= 7.9
+    laplace = 2 * meta["surface_tension_n_m"] / meta["radius_m"]
+    assert meta["pressure_jump_pa"] == pytest.approx(laplace, rel=0.10)
+    assert fig["pressure_rel_error"] == pytest.approx(meta["pressure_jump_pa"] / laplace - 1)
+    assert 0 < meta["max_speed_m_s"] < 0.03
+    assert fig["max_abs_mass_drift"] < 1e-5
+    rows = _rows(tmp_path / "laplace.csv")
+    assert list(rows[0]) == ["t_s", "pressure_jump_pa", "max_speed_m_s", "equivalent_radius_m",
+                             "mass_drift"]
+    assert (tmp_path / "laplace.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_capillary_wave_frequency(tmp_path):
+    """A standing capillary-gravity wave (lambda = 64 cells): its frequency within 10 % of
+    omega^2 = (g k + sigma k^3 / rho) tanh(k h) (measured -3.3 %), and far from the
+    gravity-only frequency (half of it): surface tension sets it."""
+    fig = validate.run_case("capillary-wave", tmp_path, size="small", arch="cpu")
+    assert abs(fig["omega_rel_error"]) < 0.10
+    assert fig["omega_gravity_only_rad_s"] < 0.6 * fig["omega_theory_rad_s"]
+    assert fig["max_abs_mass_drift"] < 1e-5
+    assert fig["damping_1_s"] > 0
+    assert len(_rows(tmp_path / "capillary_wave.csv")) == 161
+
+
 def test_unknown_case_lists_the_cases(tmp_path):
-    with pytest.raises(UserError, match="still-water, sloshing, dam-break, poiseuille"):
+    with pytest.raises(UserError, match="still-water, sloshing, dam-break, poiseuille, laplace, "
+                                        "capillary-wave"):
         validate.run_case("tsunami", tmp_path)
     with pytest.raises(UserError, match="small, full"):
         validate.run_case("dam-break", tmp_path, size="huge")
