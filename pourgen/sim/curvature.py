@@ -4,7 +4,7 @@ Surface tension enters the Koerner/Thuerey free surface as a pressure jump: the 
 distributions of an interface cell are reconstructed at the density
 ``rho_gas = 1 + 3 sigma kappa`` (lattice units, p = rho / 3) instead of the atmospheric 1,
 where kappa = 1/R1 + 1/R2 is positive where the liquid is convex (a drop's inside is at
-the higher pressure), see :func:`gas_density`.
+the higher pressure), see :func:`pourgen.sim.kernels.gas_density`.
 
 The curvature is kappa = div n of the unit normal n pointing out of the liquid, by finite
 differences of a smoothed fill (Bogner, Ruede & Harting, Phys. Rev. E 93, 043302, 2016,
@@ -29,9 +29,12 @@ capillary speed instead of decaying. A local surface fit (Bogner et al.'s triang
 paraboloid fit) needs a per-cell least-squares fit over a varying set of neighbours: more
 code and branching per cell for no better mean at these radii.
 
-Solid cells take the fill (for the gradient) or the normal (for the divergence) of the
-cell whose value is being computed, so they add no gradient: a neutral (90 degree)
-contact with walls. Periodic axes wrap; the grid's padding is solid.
+Solid cells in a stencil take the fill (for the gradient) or the normal (for the
+divergence) of the nearest non-solid cell towards the stencil's centre, along one axis
+where possible: behind a flat wall they repeat the values in front of it, so a level
+surface meeting a wall stays flat (a neutral, 90 degree contact). Taking the centre
+cell's own value instead bends the fill's level sets at every wall: still water in a
+tank then moved at 3.8 cm/s. Periodic axes wrap; the grid's padding is solid.
 
 |kappa| is capped at ``KAPPA_MAX`` (a radius of one cell in both directions): sharper
 features are not resolved, and their estimates are noise.
@@ -46,8 +49,6 @@ KAPPA_MAX = 2.0
 #: below this |grad phi| (1/cell) a cell has no meaningful normal (uniform fill around it).
 GRAD_MIN = 1e-6
 
-_D = (-1.0 / 8.0, -2.0 / 8.0, 0.0, 2.0 / 8.0, 1.0 / 8.0)  # smoothed central difference
-_S = (1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0)  # smoothing along
 # 27-point isotropic difference (Sobel): weights 4, 2, 1 for face, edge, corner over 32
 _OFFSETS = tuple((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                  if (a, b, c) != (0, 0, 0))
@@ -57,7 +58,7 @@ F32 = U8 = V3 = ti.template()
 
 
 @ti.func
-def _at(i, d: ti.template(), n, periodic: ti.template()):
+def _at(i, d, n, periodic: ti.template()):
     """Padded index i + d (|d| <= 2) along an axis of n interior cells: wrapped when
     periodic, else clamped into the solid padding."""
     a = i + d
@@ -69,16 +70,64 @@ def _at(i, d: ti.template(), n, periodic: ti.template()):
 
 
 @ti.func
+def _index(i, j, k, o, n, periodic: ti.template()):
+    return ti.Vector([_at(i, o[0], n[0], periodic[0]), _at(j, o[1], n[1], periodic[1]),
+                      _at(k, o[2], n[2], periodic[2])])
+
+
+@ti.func
+def _stand_in(flag: ti.template(), i, j, k, o, n, periodic: ti.template()):
+    """Padded index of the cell whose value the cell at offset o of (i, j, k) gives: itself
+    unless solid, else the first non-solid of o moved towards the centre along one axis
+    (x, y, z; one step, then two), then along all axes at once (ending at the centre,
+    which is never solid here). Behind a flat wall the first suffices: the wall's cells
+    repeat the values in front of them (zero gradient through the wall)."""
+    idx = _index(i, j, k, o, n, periodic)
+    if flag[idx] & L.SOLID:
+        found = False
+        for a in ti.static(range(3)):
+            q = o
+            while not found and q[a] != 0:
+                q[a] -= 1 if q[a] > 0 else -1
+                cand = _index(i, j, k, q, n, periodic)
+                if (flag[cand] & L.SOLID) == 0:
+                    idx = cand
+                    found = True
+        q = o
+        while not found and (q != 0).any():
+            for a in ti.static(range(3)):
+                if q[a] != 0:
+                    q[a] -= 1 if q[a] > 0 else -1
+            cand = _index(i, j, k, q, n, periodic)
+            if (flag[cand] & L.SOLID) == 0:
+                idx = cand
+                found = True
+    return idx
+
+
+@ti.func
 def _near_interface(i, j, k, n, flag: ti.template(), periodic: ti.template()):
     """Is the cell or one of its 26 neighbours an interface cell?"""
     near = (flag[i, j, k] & L.INTERFACE) != 0
     for o in ti.static(_OFFSETS):
-        a = _at(i, o[0], n[0], periodic[0])
-        b = _at(j, o[1], n[1], periodic[1])
-        c = _at(k, o[2], n[2], periodic[2])
-        if flag[a, b, c] & L.INTERFACE:
+        if flag[_index(i, j, k, ti.Vector(o), n, periodic)] & L.INTERFACE:
             near = True
     return near
+
+
+@ti.func
+def _smooth_weight(d):
+    """(1, 4, 6, 4, 1) / 16 at d = -2..2."""
+    return (6.0 - 1.5 * ti.abs(d) - 0.5 * d * d) / 16.0
+
+
+@ti.func
+def _diff_weight(d):
+    """(-1, -2, 0, 2, 1) / 8 at d = -2..2: the central difference of the smoothing."""
+    w = 0.0
+    if d != 0:
+        w = (1.0 if d > 0 else -1.0) * (3.0 - ti.abs(d)) / 8.0
+    return w
 
 
 @ti.func
@@ -86,27 +135,13 @@ def _normal_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), normal: ti
                  periodic: ti.template()):
     fl = flag[i, j, k]
     if (fl & L.SOLID) == 0 and _near_interface(i, j, k, n, flag, periodic):
-        own = phi[i, j, k]
         g = ti.Vector([0.0, 0.0, 0.0])
-        for dy in ti.static(range(-2, 3)):
-            for dz in ti.static(range(-2, 3)):
-                b = _at(j, dy, n[1], periodic[1])
-                c = _at(k, dz, n[2], periodic[2])
-                row_d = 0.0  # difference along x of this row
-                row_s = 0.0  # smoothing along x of this row
-                for dx in ti.static(range(-2, 3)):
-                    a = _at(i, dx, n[0], periodic[0])
-                    v = phi[a, b, c]
-                    if flag[a, b, c] & L.SOLID:
-                        v = own
-                    if ti.static(dx != 0):
-                        row_d += _D[dx + 2] * v
-                    row_s += _S[dx + 2] * v
-                g[0] += _S[dy + 2] * _S[dz + 2] * row_d
-                if ti.static(dy != 0):
-                    g[1] += _D[dy + 2] * _S[dz + 2] * row_s
-                if ti.static(dz != 0):
-                    g[2] += _S[dy + 2] * _D[dz + 2] * row_s
+        # a loop, not unrolled: 125 cells with stand-in searches compile to too much code
+        for dx, dy, dz in ti.ndrange((-2, 3), (-2, 3), (-2, 3)):
+            v = phi[_stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)]
+            sx, sy, sz = _smooth_weight(dx), _smooth_weight(dy), _smooth_weight(dz)
+            g += v * ti.Vector([_diff_weight(dx) * sy * sz, sx * _diff_weight(dy) * sz,
+                                sx * sy * _diff_weight(dz)])
         norm = g.norm()
         nv = ti.Vector([0.0, 0.0, 0.0])
         if norm > GRAD_MIN:
@@ -136,15 +171,9 @@ def normals(flag: U8, phi: F32, normal: V3, periodic: ti.template(), loop3d: ti.
 def _curvature_cell(i, j, k, n, flag: ti.template(), normal: ti.template(),
                     curv: ti.template(), periodic: ti.template()):
     if flag[i, j, k] & L.INTERFACE:
-        own = normal[i, j, k]
         kappa = 0.0
         for o in ti.static(_OFFSETS):
-            a = _at(i, o[0], n[0], periodic[0])
-            b = _at(j, o[1], n[1], periodic[1])
-            c = _at(k, o[2], n[2], periodic[2])
-            nv = normal[a, b, c]
-            if flag[a, b, c] & L.SOLID:
-                nv = own
+            nv = normal[_stand_in(flag, i, j, k, ti.Vector(o), n, periodic)]
             kappa += ti.static(_SOBEL[abs(o[0]) + abs(o[1]) + abs(o[2])]) * (
                 o[0] * nv[0] + o[1] * nv[1] + o[2] * nv[2])
         curv[i, j, k] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
@@ -166,15 +195,3 @@ def curvatures(flag: U8, normal: V3, curv: F32, periodic: ti.template(),
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
                 _curvature_cell(i, j, k, n, flag, normal, curv, periodic)
-
-
-@ti.func
-def gas_density(curv: ti.template(), i, j, k, sigma, tension: ti.template()):
-    """Density the gas-side distributions of interface cell (i, j, k) are rebuilt from:
-    the atmosphere's 1 plus the Laplace pressure jump 3 sigma kappa (p = rho / 3), with
-    sigma the lattice surface tension. Without surface tension the curvature field is
-    not read."""
-    rho = 1.0
-    if ti.static(tension):
-        rho += 3.0 * sigma * curv[i, j, k]
-    return rho

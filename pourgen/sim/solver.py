@@ -226,6 +226,16 @@ class FreeSurfaceLBM:
             raise UserError(f"liquid mask has shape {mask.shape}, the grid is {self.shape}")
         self._fill_init[mask.astype(bool)] = 1.0
 
+    def add_liquid_fill(self, fill) -> None:
+        """Add liquid by cell: ``fill`` (nx, ny, nz) in [0, 1] is each cell's liquid share
+        (for surfaces finer than a cell); fills add up, capped at a full cell."""
+        self._require_setup("add_liquid_fill")
+        fill = np.asarray(fill, dtype=np.float64)
+        if fill.shape != self.shape or not np.all((fill >= 0) & (fill <= 1)):
+            raise UserError(f"liquid fill must be {self.shape} values in [0, 1], got shape "
+                            f"{fill.shape}")
+        self._fill_init = np.clip(self._fill_init + fill.astype(np.float32), 0.0, 1.0)
+
     def _body(self, mesh) -> BodyGrid:
         # a third of a cell: the voxelised wall is at most a sixth of a cell too thick
         return body_grid(mesh, pitch_m=self.units.dx_m / 3.0)
