@@ -26,7 +26,6 @@ The two agree to float32 rounding: the compiler schedules their arithmetic diffe
 
 import taichi as ti
 
-from pourgen.sim import curvature as C
 from pourgen.sim import lattice as L
 
 _C = L.C
