@@ -360,7 +360,7 @@ def _laplace(out: Path, size: str, arch: str):
     """
     from pourgen.units import Units
 
-    radius_cells, n, steps = (8, 24, 4000) if size == "small" else (16, 44, 12000)
+    radius_cells, n, steps = (8, 24, 4000) if size == "small" else (12, 34, 9000)
     radius_m = 1e-3
     sigma, nu = 0.072, 1e-5
     dx = radius_m / radius_cells
