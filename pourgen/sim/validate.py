@@ -426,7 +426,8 @@ def _laplace(out: Path, size: str, arch: str):
 def _capillary_wave(out: Path, size: str, arch: str):
     """A standing wave of wavelength 1 cm (capillary and gravity terms about 3 : 1) on
     water half a wavelength deep, periodic along x and y, released from rest with an
-    amplitude of 1 % of the wavelength (k a = 0.063: linear). The surface height per
+    amplitude of 2 % of the wavelength (k a = 0.13, 1.3 cells: finer amplitudes are not
+    resolved by the fill of one layer of interface cells). The surface height per
     column (its total fill) is projected onto cos(k x); the period is the mean spacing of
     that amplitude's zero crossings, times two, over about three periods.
     """
