@@ -51,7 +51,7 @@ from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
-from pourgen.units import Units
+from pourgen.units import WATER_SURFACE_TENSION_N_M, Units
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
@@ -119,7 +119,7 @@ def collision_mesh(container: Container, preset: Preset):
 
 
 def frame_units(scene: PourScene, preset: Preset, fps: int,
-                surface_tension_n_m: float = 0.072) -> tuple[Units, int]:
+                surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M) -> tuple[Units, int]:
     """Units whose step divides a frame exactly, and the steps per frame.
 
     The step is the largest that keeps the free-fall speed from the lip under the preset's

@@ -16,7 +16,8 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
 * ``capillary-wave``: a standing capillary-gravity wave on a deep layer; its frequency
   against the linear dispersion relation omega^2 = (g k + sigma k^3 / rho) tanh(k h).
 
-The free-surface cases run with the surface tension of water (the solver's default).
+``laplace`` and ``capillary-wave`` set water's surface tension; the others run without
+(``Units`` defaults to none; a pour's ``SimConfig`` to water's).
 
 Each returns a dict of figures (also in ``meta.json``).
 """
