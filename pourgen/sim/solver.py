@@ -264,10 +264,6 @@ class FreeSurfaceLBM:
         occ.from_numpy(grid.occupancy.astype(np.uint8))
         self._moving[name] = _Moving(grid=grid, occ=occ, code=code, pose=pose, pose_step=0)
 
-    def obstacle_names(self) -> list:
-        """Names of the registered moving obstacles."""
-        return list(self._moving)
-
     # ------------------------------------------------------------------ initial state
     def _start(self) -> None:
         """Turn the scene description into the initial fields (once)."""
