@@ -57,6 +57,7 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 
 from pourgen.sim import curvature as C  # noqa: E402  (after the taichi check)
 from pourgen.sim import kernels as K  # noqa: E402
+from pourgen.sim import taichi_frontend  # noqa: E402
 
 ARCHES = ("auto", "cpu", "cuda", "vulkan")
 _TAICHI_ARCH: str | None = None
@@ -91,6 +92,7 @@ def ensure_taichi(arch: str = "auto") -> str:
             raise UserError(f"taichi already runs on {_TAICHI_ARCH} in this process; "
                             f"cannot switch to {arch}")
         return _TAICHI_ARCH
+    taichi_frontend.install()
     cache = Path(os.environ.get("POURGEN_CACHE", Path.home() / ".cache" / "pourgen")) / "taichi"
     cache.mkdir(parents=True, exist_ok=True)
     wanted = {"cpu": [ti.cpu], "cuda": [ti.cuda], "vulkan": [ti.vulkan],
