@@ -165,7 +165,7 @@ def table_texture(index: int = 0) -> np.ndarray:
 ENVIRONMENTS = ("city", "courtyard", "forest", "interior", "night", "studio", "sunrise", "sunset")
 ENVIRONMENT_DIR = Path(__file__).resolve().parents[2] / "assets" / "environments"
 KEY_CONE_RAD = math.radians(25.0)  # the main light: the excess radiance within this cone of its peak
-ZENITH_CONES_RAD = np.radians(np.arange(1, 9) * 11.25)  # 11.25 ... 90 degrees
+SKY_CELLS = (16, 32)  # rows, columns of the coarse map of the rest: cells of 11.25 degrees
 TABLE_GREY_TARGET = 0.4  # auto exposure: a grey (albedo 0.5) table facing up, fully lit, maps to this
 
 
@@ -182,8 +182,9 @@ class Environment:
     E(n) = sum sh_i Y_i(n)); ``sh_above`` is that of its upper hemisphere alone and
     ``sh_below_unit`` (9,) that of a lower hemisphere of radiance 1, so that things on a
     table see the table, not the ground of the map, below them (:meth:`sh_over`);
-    ``zenith_cones`` (8, 3) the cosine-weighted mean radiance of the rest within cones of
-    :data:`ZENITH_CONES_RAD` about the zenith (the sky seen from deep in a cup).
+    ``sky_cells`` (16, 32, 3) the mean radiance of the rest over cells of 11.25 degrees
+    (:data:`SKY_CELLS`, same layout as ``radiance``): what a direction of a container's
+    baked visibility sees (:meth:`rest_radiance`).
     ``key_radiance``: the main light's mean radiance over its ``key_solid_angle_sr``;
     ``key_spread_rad``: the energy-weighted RMS angle of its light about ``key_dir`` (how
     soft its shadows are).
@@ -195,7 +196,7 @@ class Environment:
     sh: np.ndarray
     sh_above: np.ndarray
     sh_below_unit: np.ndarray
-    zenith_cones: np.ndarray
+    sky_cells: np.ndarray
     key_dir: np.ndarray
     key_rgb: np.ndarray
     key_radiance: np.ndarray
@@ -208,6 +209,22 @@ class Environment:
         uniform radiance ``below_rgb`` (3,): what objects standing on a table see."""
         below = self.sh_below_unit[:, None] * np.asarray(below_rgb, np.float32)[None]
         return (self.sh_above + below).astype(np.float32)
+
+    def rest_radiance(self, directions: np.ndarray) -> np.ndarray:
+        """Radiance (N, 3) of the rest (the main light removed) towards unit ``directions``
+        (N, 3) in the map's frame: ``sky_cells`` interpolated bilinearly (wrapping in azimuth)."""
+        rows, cols = self.sky_cells.shape[:2]
+        d = np.asarray(directions, np.float64)
+        y = np.arccos(np.clip(d[:, 2], -1.0, 1.0)) / math.pi * rows - 0.5
+        x = (np.arctan2(d[:, 1], d[:, 0]) / (2.0 * math.pi) + 0.5) * cols - 0.5
+        y = np.clip(y, 0.0, rows - 1.0)
+        y0, x0 = np.minimum(np.floor(y).astype(int), rows - 2), np.floor(x).astype(int)
+        fy, fx = (y - y0)[:, None], (x - x0)[:, None]
+        x0, x1 = x0 % cols, (x0 + 1) % cols
+        c = self.sky_cells
+        top = c[y0, x0] * (1.0 - fx) + c[y0, x1] * fx
+        bottom = c[y0 + 1, x0] * (1.0 - fx) + c[y0 + 1, x1] * fx
+        return top * (1.0 - fy) + bottom * fy
 
     def irradiance(self, normal: np.ndarray) -> np.ndarray:
         """Irradiance (3,) from the environment without its main light on a surface facing ``normal``."""
@@ -274,19 +291,19 @@ def environment_from_radiance(name: str, radiance: np.ndarray) -> Environment:
     sh = (weighted_basis.T @ rest.reshape(-1, 3)) * SH_BAND_FACTORS[:, None]
     sh_above = (weighted_basis[~below].T @ rest.reshape(-1, 3)[~below]) * SH_BAND_FACTORS[:, None]
     sh_below_unit = weighted_basis[below].sum(axis=0) * SH_BAND_FACTORS  # a lower hemisphere of radiance 1
-    # Mean radiance (cosine-weighted) within cones about the zenith: the sky a point deep
-    # in an open container sees through its opening.
-    cos_up = np.broadcast_to(np.clip(d[..., 2], 0.0, None), (h, w))
-    cone_w = cos_up * np.broadcast_to(d_omega, (h, w))
-    angle_up = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    zenith_cones = np.array([(rest[angle_up <= a] * cone_w[angle_up <= a, None]).sum(axis=0)
-                             / max(float(cone_w[angle_up <= a].sum()), 1e-12) for a in ZENITH_CONES_RAD])
+    # The rest averaged over coarse cells (each pixel weighted by its solid angle; area
+    # resampling keeps a ratio of means, so any map size works).
+    rows, cols = SKY_CELLS
+    omega = np.ascontiguousarray(np.broadcast_to(d_omega, (h, w)), dtype=np.float64)
+    cells = cv2.resize((rest * omega[..., None]).astype(np.float64), (cols, rows), interpolation=cv2.INTER_AREA)
+    cell_omega = cv2.resize(omega, (cols, rows), interpolation=cv2.INTER_AREA)
+    sky_cells = cells / np.maximum(cell_omega, 1e-12)[..., None]
     up = np.array([0.0, 0.0, 1.0])
     e_up = np.maximum(_sh_basis(up[None])[0] @ sh, 0.0) + key_rgb * max(float(key_dir[2]), 0.0)
     e_up_lum = float(e_up @ np.array([0.2126, 0.7152, 0.0722]))
     exposure = TABLE_GREY_TARGET * math.pi / (0.5 * e_up_lum) if e_up_lum > 0 else 1.0
     return Environment(name, rgb, sh.astype(np.float32), sh_above.astype(np.float32),
-                       sh_below_unit.astype(np.float32), zenith_cones.astype(np.float32), key_dir.astype(np.float32),
+                       sh_below_unit.astype(np.float32), sky_cells.astype(np.float32), key_dir.astype(np.float32),
                        key_rgb.astype(np.float32),
                        (key_rgb / max(key_solid_angle, 1e-6)).astype(np.float32), key_solid_angle, key_spread,
                        exposure)

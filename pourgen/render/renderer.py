@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
-from pourgen.render import shaders
+from pourgen.render import occlusion, shaders
 from pourgen.render.assets import Environment, Material, srgb_to_linear
 from pourgen.render.camera import FAR_M, Camera, look_at, rigid_inverse
 from pourgen.render.gl import create_context
@@ -120,7 +120,7 @@ class _GpuMesh:
 
     def __init__(self, ctx, programs):
         self.ctx, self.programs = ctx, programs
-        self.vbo = self.ibo = None
+        self.vbo = self.ibo = self.sky = None
         self.vaos = {}
         self.count = 0
 
@@ -136,6 +136,14 @@ class _GpuMesh:
         self.vbo.write(vdata)
         self.ibo.write(idata)
 
+    def upload_sky(self, sky: np.ndarray) -> None:
+        """Per-vertex sky light (V, 4) float32 (irradiance, open share) for programs that read ``in_sky``."""
+        data = np.ascontiguousarray(sky, dtype="f4").tobytes()
+        if self.sky is None:
+            self.sky = self.ctx.buffer(data)
+        else:
+            self.sky.write(data)
+
     def draw(self, key: str) -> None:
         """Draw with program ``key`` of the renderer's programs."""
         if not self.count:
@@ -145,23 +153,26 @@ class _GpuMesh:
             prog = self.programs[key]
             attrs = [a for a in ("in_position", "in_normal") if prog.get(a, None) is not None]
             fmt = "3f 3f" if "in_normal" in attrs else "3f 12x"
-            vao = self.vaos[key] = self.ctx.vertex_array(prog, [(self.vbo, fmt, *attrs)], self.ibo, 4)
+            content = [(self.vbo, fmt, *attrs)]
+            if prog.get("in_sky", None) is not None:
+                content.append((self.sky, "4f", "in_sky"))
+            vao = self.vaos[key] = self.ctx.vertex_array(prog, content, self.ibo, 4)
         vao.render(vertices=self.count)
 
     def release(self) -> None:
         for vao in self.vaos.values():
             vao.release()
-        for buf in (self.vbo, self.ibo):
+        for buf in (self.vbo, self.ibo, self.sky):
             if buf is not None:
                 buf.release()
-        self.vaos, self.vbo, self.ibo = {}, None, None
+        self.vaos, self.vbo, self.ibo, self.sky = {}, None, None, None
 
 
 @dataclass
 class _Container:
     """A container on the GPU: its mesh, visible class, texture tiling and coat; the
-    corners of its body-frame bounding box (8, 4), its radius about the body z axis and
-    its cavity (rim height, inner radius) in metres."""
+    corners of its body-frame bounding box (8, 4) and its radius about the body z axis in
+    metres; its baked visibility and the mean (linear) albedo of its texture."""
 
     gpu: _GpuMesh
     visible_class: int
@@ -169,7 +180,8 @@ class _Container:
     material: Material
     corners: np.ndarray
     radius_m: float
-    cavity: tuple[float, float]
+    occlusion: occlusion.Occlusion
+    albedo: float
 
 
 class Renderer:
@@ -188,11 +200,12 @@ class Renderer:
         ctx.front_face = "cw"  # the y-flipped projection mirrors the winding
         size = (self.width, self.height)
 
-        def program(fs: str):
-            return ctx.program(vertex_shader=shaders.MESH_VS, fragment_shader=fs)
+        def program(fs: str, vs: str = shaders.MESH_VS):
+            return ctx.program(vertex_shader=vs, fragment_shader=fs)
 
         self.progs = {
-            **{kind: program(shaders.opaque_fs(kind)) for kind in shaders.OPAQUE_KINDS},
+            **{kind: program(shaders.opaque_fs(kind), shaders.CONTAINER_VS if kind == "container" else shaders.MESH_VS)
+               for kind in shaders.OPAQUE_KINDS},
             "back": program(shaders.LIQUID_BACK_FS),
             "back_closed": program(shaders.LIQUID_BACK_CLOSED_FS),
             "amodal": program(shaders.AMODAL_FS),
@@ -225,6 +238,8 @@ class Renderer:
         self.shadow_fbo = ctx.framebuffer([self.shadow_map])
 
         self.containers: dict[str, _Container] = {}
+        self._baked: dict[bytes, occlusion.Occlusion] = {}  # by mesh bytes: a sequence's containers recur
+        self.sky_directions = occlusion.sphere_directions()
         self.liquid = _GpuMesh(ctx, self.progs)
         self.table = _GpuMesh(ctx, self.progs)
         self.table.upload(_quad(TABLE_HALF_SIZE_M, TABLE_HALF_SIZE_M))
@@ -287,8 +302,12 @@ class Renderer:
             lo, hi = mesh.vertices.min(axis=0).astype(float), mesh.vertices.max(axis=0).astype(float)
         radius = float(np.linalg.norm(mesh.vertices[:, :2], axis=1).max()) if not mesh.empty else 0.0
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        key = mesh.interleaved() + mesh.index_bytes()
+        if key not in self._baked:
+            self._baked = {**dict(list(self._baked.items())[-7:]), key: occlusion.bake(self.ctx, self.progs["shadow"], mesh)}
+        albedo = float(srgb_to_linear(texture).mean()) if np.asarray(texture).size else 0.0
         self.containers[name] = _Container(gpu, int(visible_class), tiles, material, corners, radius,
-                                           (float(hi[2]), 0.9 * radius))
+                                           self._baked[key], albedo)
 
     def clear_containers(self) -> None:
         """Forget every container (a new scene)."""
@@ -362,13 +381,27 @@ class Renderer:
     def _key_dir_world(self) -> np.ndarray:
         return self.env_rotation @ self.env.key_dir.astype(float)
 
-    def _objects_sh(self) -> np.ndarray:
-        """Harmonics of the light on things above the table: the environment above, the
-        table (its mean albedo, lit from above) below."""
+    def _table_radiance(self) -> np.ndarray:
+        """(3,) radiance of the table as things above it see it: its mean albedo lit from above."""
         env = self.env
         up = np.array([0.0, 0.0, 1.0])
         table_irradiance = env.irradiance(up) + env.key_rgb * max(float(env.key_dir[2]), 0.0)
-        return env.sh_over(self.table_albedo * table_irradiance / math.pi)
+        return self.table_albedo * table_irradiance / math.pi
+
+    def _objects_sh(self) -> np.ndarray:
+        """Harmonics of the light on things above the table: the environment above, the
+        table below."""
+        return self.env.sh_over(self._table_radiance())
+
+    def _upload_sky(self, poses: dict[str, np.ndarray]) -> None:
+        """Each container's per-vertex sky light for this frame's pose and environment."""
+        below = self._table_radiance()
+        for name, c in self.containers.items():
+            if c.gpu.count == 0:
+                continue
+            irradiance = occlusion.sky_irradiance(c.occlusion, self.sky_directions, np.asarray(poses[name], float)[:3, :3],
+                                                  self.env, self.env_rotation.T, below, c.albedo)
+            c.gpu.upload_sky(np.hstack([irradiance, c.occlusion.open[:, None]]))
 
     def _lighting_uniforms(self, prog) -> None:
         env = self.env
@@ -451,6 +484,7 @@ class Renderer:
         self.env_texture.use(location=1)
         self.shadow_map.use(location=2)
         contacts = self._contacts(poses)
+        self._upload_sky(poses)
         radius_px = max(1.0, math.tan(self.env.key_spread_rad) * 0.05 / max(self.shadow_texel[1], 1e-6))
         for kind in shaders.OPAQUE_KINDS:
             prog = self.progs[kind]
@@ -464,7 +498,6 @@ class Renderer:
             _set(prog, "u_light_matrix", light_matrix)
             _set(prog, "u_shadow_offset_m", 1.5 * self.shadow_texel[1])
             _set(prog, "u_table_irradiance", self.env.irradiance(self.env_rotation.T @ np.array([0.0, 0.0, 1.0])))
-            _set_array(prog, "u_zenith_cones", self.env.zenith_cones)
             _set(prog, "u_shadow_texel", np.array(self.shadow_texel, float))
             _set(prog, "u_shadow_radius", float(min(radius_px, 4.0)))
             _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
@@ -475,7 +508,7 @@ class Renderer:
                               material=MATT)
         for name, c in self.containers.items():
             self._draw_opaque("container", c.gpu, f"container:{name}", poses[name], (c.tiles[0], -c.tiles[1]),
-                              float(c.visible_class), material=c.material, cavity=c.cavity)
+                              float(c.visible_class), material=c.material)
         tile = 1.0 / TABLE_TILE_M
         self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE),
                           material=self.table_material)
@@ -487,7 +520,7 @@ class Renderer:
         self._draw_opaque(self.backdrop_kind, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
 
     def _draw_opaque(self, kind: str, gpu: _GpuMesh, texture: str, model, scale, cls: float,
-                     offset=(0.0, 0.0), material: Material = MATT, cavity=(0.0, 0.0)) -> None:
+                     offset=(0.0, 0.0), material: Material = MATT) -> None:
         prog = self.progs[kind]
         self.textures[texture].use(location=0)
         _set(prog, "u_model", np.asarray(model, float))
@@ -498,7 +531,6 @@ class Renderer:
         _set(prog, "u_roughness", float(material.roughness))
         env_width = self.env.radiance.shape[1]
         _set(prog, "u_env_lod", max(0.0, math.log2(max(material.roughness * env_width / (2 * math.pi), 1.0))))
-        _set(prog, "u_cavity", np.asarray(cavity, float))
         gpu.draw(kind)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,

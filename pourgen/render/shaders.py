@@ -7,8 +7,9 @@ flips y (and the front face is clockwise to match), so every target is stored to
 first, as images are, and reads back without a flip.
 """
 
-MESH_VS = """
+_MESH_VS = """
 #version 330
+{defines}
 invariant gl_Position;
 uniform mat4 u_model;   // body -> world
 uniform mat4 u_view;    // world -> camera
@@ -23,7 +24,14 @@ out vec3 v_view;
 out vec3 v_normal_world;
 out vec3 v_normal_view;
 out vec3 v_light;       // where the surface lies in the shadow map (affine: interpolates exactly)
+#if defined(SKY_ATTRIBUTE)
+in vec4 in_sky;         // this vertex's environment irradiance (its own walls in the way), open share
+out vec4 v_sky;
+#endif
 void main() {
+#if defined(SKY_ATTRIBUTE)
+    v_sky = in_sky;
+#endif
     vec4 world = u_model * vec4(in_position, 1.0);
     vec4 view = u_view * world;
     gl_Position = u_proj * view;
@@ -36,6 +44,10 @@ void main() {
     v_light = (u_light_matrix * vec4(world.xyz + u_shadow_offset_m * normalize(v_normal_world), 1.0)).xyz;
 }
 """
+MESH_VS = _MESH_VS.replace("{defines}", "")
+# Containers: the same positions (so the same pixels), plus the per-vertex sky light
+# baked with their own walls in the way (``pourgen.render.occlusion``).
+CONTAINER_VS = _MESH_VS.replace("{defines}", "#define SKY_ATTRIBUTE")
 
 # Light and colour shared by the opaque and liquid shaders. Radiance is linear. Diffuse
 # light is the directional key light (the environment's main light, shadowed) plus the
@@ -87,9 +99,11 @@ vec3 tone(vec3 radiance) {
 # axis, glazed: diffuse plus an environment-reflecting coat), "table" (planar world-xy
 # texture, mip-mapped, its own coat), "backdrop" (a video frame, unlit, no depth) and
 # "backdrop_env" (the environment seen in the camera's direction, with moving objects from
-# an RGBA overlay). Containers and table are lit by the environment's harmonics and the
-# key light, shadowed by the shadow map (containers and liquid, the liquid letting part
-# of the light through) and, on the table, darkened where a container stands on it.
+# an RGBA overlay). Containers are lit by their per-vertex sky light (the environment
+# with their own walls in the way, ``pourgen.render.occlusion``), the table by the
+# environment's harmonics, darkened where a container stands on it; both by the key
+# light, shadowed by the shadow map (containers and liquid, the liquid letting part of
+# the light through).
 # Writes the colour (alpha: 0 where the environment itself is seen, so refraction can
 # look it up by direction) and camera-axis distance for the liquid pass, and the rgb,
 # labels (visible class in A) and depth outputs, which the liquid pass then overwrites
@@ -115,13 +129,14 @@ uniform vec3 u_eye_world;
 uniform float u_f0;                // Schlick F0 of the coat, 0: matt
 uniform float u_roughness;         // of the coat: how the reflected environment is blurred
 uniform float u_env_lod;           // mip level of u_env matching u_roughness
-uniform vec2 u_cavity;             // containers: rim height and inner radius (body metres), 0: none
-uniform vec3 u_zenith_cones[8];    // mean sky radiance within 11.25, 22.5, ... 90 degrees of the zenith
 in vec3 v_body;
 in vec3 v_world;
 in vec3 v_view;
 in vec3 v_normal_world;
 in vec3 v_light;
+#if defined(SURFACE_CONTAINER)
+in vec4 v_sky;
+#endif
 layout(location = 0) out vec4 f_color;     // sampled by the liquid pass
 layout(location = 1) out float f_distance;  // camera-axis distance (m), sampled by the liquid pass
 layout(location = 2) out vec4 o_rgb;
@@ -184,7 +199,6 @@ void main() {
 #if !defined(SURFACE_CONTAINER)
     ambient = contact_occlusion(v_world);
 #endif
-    vec3 n_solid = n;
     if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
     vec3 base = albedo;   // sRGB textures: decoded to linear when sampled
     float cos_key = max(dot(n, u_key_dir), 0.0);
@@ -192,32 +206,11 @@ void main() {
 #if defined(SURFACE_TABLE)
     vec3 sky = u_table_irradiance * ambient;
 #else
-    vec3 sky = env_irradiance(n);
-#endif
-#if defined(SURFACE_CONTAINER)
-    if (u_cavity.x > 0.0) {   // inside a cup or bowl only the sky through its opening is seen
-        vec3 n_body = transpose(mat3(u_model)) * n_solid;
-        float r = length(v_body.xy);
-        bool inner = dot(n_body.xy, v_body.xy) < -0.3 * r
-                  || (n_body.z > 0.7 && r < u_cavity.y && v_body.z < u_cavity.x - 0.01);
-        if (inner) {
-            // The opening subtends a cone of half-angle a: irradiance pi sin^2(a) times the
-            // mean radiance within it (about the zenith while the container stands upright).
-            float a = atan(u_cavity.y, max(u_cavity.x - v_body.z, 1e-3));
-            float k = clamp(a / 0.19635 - 1.0, 0.0, 6.999);
-            int i = int(k);
-            vec3 cone = mix(u_zenith_cones[i], u_zenith_cones[i + 1], k - float(i));
-            vec3 axis = normalize(mat3(u_model)[2]);
-            float open = sin(a) * sin(a);   // the opening's share of the cosine-weighted hemisphere
-            vec3 through = open * mix(env_irradiance(axis), PI * cone, clamp(axis.z, 0.0, 1.0));
-            // The rest is the inner wall, lit by the same sky and by the key light entering
-            // (about half the wall faces it): one bounce off the wall's own albedo.
-            vec3 wall = through + 0.5 * u_key_rgb * max(dot(axis, u_key_dir), 0.0);
-            sky = through + (1.0 - open) * base * wall;
-            ambient = open;
-            seen_wall = (1.0 - open) * base * wall / PI;   // what the coat reflects instead of the sky
-        }
-    }
+    // Containers: baked per vertex: only the sky the container's own walls leave open (deep in a cup
+    // or bowl, the part of it seen over the rim), plus its one bounce off those walls.
+    vec3 sky = v_sky.rgb;
+    ambient = v_sky.a;
+    seen_wall = (1.0 - v_sky.a) * base * sky / PI;   // what the coat reflects where a wall is in the way
 #endif
     vec3 radiance = base / PI * (sky + u_key_rgb * key);
     if (u_f0 > 0.0) {
@@ -256,7 +249,8 @@ uniform vec2 u_caster;   // (1, 0): a container, (0, 1): the liquid
 in vec3 v_view;
 out vec2 f_distance;
 void main() {
-    f_distance = mix(vec2(1.0e6), vec2(-v_view.z), u_caster);
+    // A selection, not a blend: 1e6 + (d - 1e6) would round d to 1/16 m in float32.
+    f_distance = mix(vec2(1.0e6), vec2(-v_view.z), greaterThan(u_caster, vec2(0.5)));
 }
 """
 
@@ -317,6 +311,8 @@ uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
 uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
 const int REFLECTION_STEPS = 16;
+const int HIDDEN_STEPS = 4;
+const float HIDDEN_TOLERANCE_M = 0.02;   // deeper than a floor slopes within a few pixels, shallower than a rim stands over it
 uniform vec3 u_key_dir_view;
 uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
@@ -360,6 +356,17 @@ void main() {
         float beyond = max(z_opaque - z_back, 0.0);
         vec3 p3 = p2 + t2 * (beyond / max(abs(t2.z), 0.05));
         vec2 uv = (gl_FragCoord.xy + to_pixel(p3) - to_pixel(v_view)) / u_size;
+        // Where something nearer hides the point the ray reaches on screen (the near rim
+        // of a bowl over the floor under a shallow pool), step back towards the pixel
+        // straight behind until what is seen lies as deep as the ray there.
+        vec2 uv_behind = gl_FragCoord.xy / u_size;
+        float z3 = -p3.z;
+        for (int i = 1; i <= HIDDEN_STEPS; ++i) {
+            if (texture(u_opaque_distance, uv).r > z3 - HIDDEN_TOLERANCE_M) break;
+            float s = float(i) / float(HIDDEN_STEPS);
+            uv = mix(uv, uv_behind, 1.0 / float(HIDDEN_STEPS + 1 - i));
+            z3 = mix(-p3.z, z_opaque, s);
+        }
         vec4 seen = texture(u_opaque_color, uv);
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself

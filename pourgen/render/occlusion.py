@@ -1,0 +1,117 @@
+"""Environment light on a container with its own walls in the way.
+
+Deep in a cup or bowl a surface sees the sky only through the opening, and which part of
+the sky depends on where it lies: near the wall it looks out over the far rim. Once per
+container mesh its visibility is baked per vertex: for each of :data:`DIRECTIONS`
+directions spread evenly over the sphere, whether the vertex sees out along it (the mesh
+rendered orthographically from that direction, a distance map as in shadow mapping).
+That gives a (vertices, directions) matrix of visibility times the cosine to the normal
+(:class:`Occlusion`); each frame the irradiance of every vertex is that matrix times the
+radiance arriving from each direction, turned into the world by the container's pose
+(:func:`sky_irradiance`): the environment's rest (its main light is the shadow-mapped key
+light) above the table's plane, the table's own light below it.
+
+What a vertex does not see is the container itself; its light comes back after one bounce
+off walls of the container's mean albedo, taking those walls as lit like the vertex (the
+furnace approximation: E = E_sky / (1 - albedo (1 - open))).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pourgen.render.camera import look_at, rigid_inverse
+from pourgen.render.meshes import MeshData
+
+DIRECTIONS = 128  # cells of 0.1 sr, about 20 degrees across
+BAKE_PX = 256
+BIAS_TEXELS = 2.0  # a vertex is tested this far out along its normal (its own faces stay behind it)
+
+
+def sphere_directions(n: int = DIRECTIONS) -> np.ndarray:
+    """(n, 3) unit directions evenly over the sphere (a Fibonacci lattice), each standing
+    for 4 pi / n steradians."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = k * math.pi * (3.0 - math.sqrt(5.0))
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+@dataclass(frozen=True)
+class Occlusion:
+    """Baked visibility of one mesh: ``weights`` (V, K) float32 (steradians): visibility
+    of direction k from vertex v times the cosine to the vertex normal, normalised so an
+    unoccluded vertex sums to pi; irradiance = weights @ radiance (K, 3). ``open`` (V,)
+    the cosine-weighted share of directions each vertex sees out along (1: nothing in the way)."""
+
+    weights: np.ndarray
+    open: np.ndarray
+
+
+def bake(ctx, program, mesh: MeshData, directions: np.ndarray | None = None) -> Occlusion:
+    """Bake the visibility of ``mesh`` (body frame) with a moderngl context and the shadow
+    program of ``pourgen.render.shaders`` (it writes the distance from the light camera)."""
+    import moderngl
+
+    dirs = sphere_directions() if directions is None else np.asarray(directions, float)
+    v = mesh.vertices.astype(np.float64)
+    n = mesh.normals.astype(np.float64)
+    if mesh.empty:
+        return Occlusion(np.zeros((len(v), len(dirs)), np.float32), np.ones(len(v), np.float32))
+    centre = (v.min(axis=0) + v.max(axis=0)) / 2.0
+    radius = float(np.linalg.norm(v - centre, axis=1).max()) * 1.05 + 1e-4
+    texel = 2.0 * radius / BAKE_PX
+    tex = ctx.texture((BAKE_PX, BAKE_PX), 2, dtype="f4")
+    fbo = ctx.framebuffer([tex])
+    vbo, ibo = ctx.buffer(mesh.interleaved()), ctx.buffer(mesh.index_bytes())
+    vao = ctx.vertex_array(program, [(vbo, "3f 12x", "in_position")], ibo, 4)
+    near, far = 0.5 * radius, 3.5 * radius  # the camera stands 2 radii out: the whole mesh lies between
+    proj = np.array([[1 / radius, 0, 0, 0], [0, 1 / radius, 0, 0],
+                     [0, 0, -2 / (far - near), -(far + near) / (far - near)], [0, 0, 0, 1]])
+    cosines = np.maximum(n @ dirs.T, 0.0)  # (V, K)
+    visible = np.zeros_like(cosines, dtype=bool)
+    ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+    ctx.enable(moderngl.BLEND)
+    ctx.blend_equation = moderngl.MIN
+    program["u_proj"].write(np.ascontiguousarray(proj.astype("f4").T).tobytes())
+    program["u_model"].write(np.ascontiguousarray(np.eye(4, dtype="f4")).tobytes())
+    program["u_caster"].value = (1.0, 0.0)
+    try:
+        for k, d in enumerate(dirs):
+            view = rigid_inverse(look_at(centre + 2.0 * radius * d, centre))
+            program["u_view"].write(np.ascontiguousarray(view.astype("f4").T).tobytes())
+            fbo.use()
+            fbo.clear(1.0e6, 1.0e6, 0.0, 0.0)
+            vao.render()
+            depth = np.frombuffer(fbo.read(components=2, dtype="f4"), np.float32).reshape(BAKE_PX, BAKE_PX, 2)[..., 0]
+            p = v + BIAS_TEXELS * texel * n
+            local = p @ view[:3, :3].T + view[:3, 3]
+            col = np.clip(((local[:, 0] / radius + 1.0) / 2.0 * BAKE_PX).astype(int), 0, BAKE_PX - 1)
+            row = np.clip(((local[:, 1] / radius + 1.0) / 2.0 * BAKE_PX).astype(int), 0, BAKE_PX - 1)
+            visible[:, k] = -local[:, 2] <= depth[row, col]
+    finally:
+        ctx.blend_equation = moderngl.FUNC_ADD
+        ctx.disable(moderngl.BLEND)
+        for obj in (vao, vbo, ibo, fbo, tex):
+            obj.release()
+    total = cosines.sum(axis=1, keepdims=True)
+    weights = np.where(total > 0, math.pi * cosines * visible / np.maximum(total, 1e-12), 0.0)
+    return Occlusion(weights.astype(np.float32), (weights.sum(axis=1) / math.pi).astype(np.float32))
+
+
+def sky_irradiance(occlusion: Occlusion, directions: np.ndarray, rotation: np.ndarray, env, world_to_env: np.ndarray,
+                   below_radiance: np.ndarray, albedo: float) -> np.ndarray:
+    """Per-vertex irradiance (V, 3) of the environment without its main light, the
+    container posed by ``rotation`` (3, 3, body -> world): the rest of ``env`` (an
+    ``assets.Environment``, turned by ``world_to_env``) above the table's plane,
+    ``below_radiance`` (3,) below it, one bounce off the container's own walls of mean
+    ``albedo``."""
+    world = np.asarray(directions, float) @ np.asarray(rotation, float).T
+    radiance = env.rest_radiance(world @ np.asarray(world_to_env, float).T)
+    radiance[world[:, 2] < 0.0] = below_radiance
+    direct = occlusion.weights @ radiance.astype(np.float32)
+    return direct / (1.0 - albedo * (1.0 - occlusion.open))[:, None]
