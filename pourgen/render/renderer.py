@@ -31,7 +31,7 @@ from pourgen.render import occlusion, shaders
 from pourgen.render.assets import Environment, Material, srgb_to_linear
 from pourgen.render.camera import FAR_M, Camera, look_at, rigid_inverse
 from pourgen.render.gl import create_context
-from pourgen.render.meshes import MeshData
+from pourgen.render.meshes import MeshData, is_closed, signed_volume_m3
 
 TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
@@ -172,7 +172,8 @@ class _GpuMesh:
 class _Container:
     """A container on the GPU: its mesh, visible class, texture tiling and coat; the
     corners of its body-frame bounding box (8, 4) and its radius about the body z axis in
-    metres; its baked visibility and the mean (linear) albedo of its texture."""
+    metres; its baked visibility and the mean (linear) albedo of its texture; ``closed``:
+    watertight and wound outwards (its faces away from a light may be culled)."""
 
     gpu: _GpuMesh
     visible_class: int
@@ -182,6 +183,7 @@ class _Container:
     radius_m: float
     occlusion: occlusion.Occlusion
     albedo: float
+    closed: bool
 
 
 class Renderer:
@@ -306,8 +308,10 @@ class Renderer:
         if key not in self._baked:
             self._baked = {**dict(list(self._baked.items())[-7:]), key: occlusion.bake(self.ctx, self.progs["shadow"], mesh)}
         albedo = float(srgb_to_linear(texture).mean()) if np.asarray(texture).size else 0.0
+        closed = not mesh.empty and is_closed(mesh.faces, len(mesh.vertices)) and \
+            signed_volume_m3(mesh.vertices, mesh.faces) > 0.0
         self.containers[name] = _Container(gpu, int(visible_class), tiles, material, corners, radius,
-                                           self._baked[key], albedo)
+                                           self._baked[key], albedo, closed)
 
     def clear_containers(self) -> None:
         """Forget every container (a new scene)."""
@@ -443,14 +447,22 @@ class Renderer:
         ctx.blend_equation = self.mgl.MIN
         _set(prog, "u_view", light_view)
         _set(prog, "u_proj", proj)
+        # Of a closed mesh the nearest surface towards the light faces it: the faces turned
+        # away change no minimum and are culled. This projection keeps y, so light-facing
+        # faces wind counter-clockwise, which the context (clockwise fronts, for the
+        # camera's flipped y) calls back faces.
+        ctx.cull_face = "front"
         for name in casters:
             _set(prog, "u_model", np.asarray(poses[name], float))
             _set(prog, "u_caster", np.array([1.0, 0.0]))
+            self._cull_if(self.containers[name].closed)
             self.containers[name].gpu.draw("shadow")
         if liquid is not None and not liquid.empty:
             _set(prog, "u_model", np.eye(4))
             _set(prog, "u_caster", np.array([0.0, 1.0]))
+            self._cull_if(liquid.closed)
             self.liquid.draw("shadow")
+        ctx.disable(self.mgl.CULL_FACE)
         ctx.blend_equation = self.mgl.FUNC_ADD
         ctx.disable(self.mgl.BLEND)
         self.shadow_fbo.scissor = None
@@ -458,6 +470,12 @@ class Renderer:
         to_map = np.array([[0.5 / half, 0, 0, 0.5 - 0.5 * mid[0] / half], [0, 0.5 / half, 0, 0.5 - 0.5 * mid[1] / half],
                            [0, 0, -1.0, 0], [0, 0, 0, 1]])
         return to_map @ light_view
+
+    def _cull_if(self, closed: bool) -> None:
+        if closed:
+            self.ctx.enable(self.mgl.CULL_FACE)
+        else:
+            self.ctx.disable(self.mgl.CULL_FACE)
 
     def _contacts(self, poses: dict[str, np.ndarray]) -> np.ndarray:
         """(2, 4) per container: world xy of its footprint centre, its radius and how much
