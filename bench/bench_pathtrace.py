@@ -1,7 +1,7 @@
 """Our renders against a path-traced reference (Mitsuba 3), inside the visible liquid.
 
     pip install 'pourgen[pathtrace]'    # mitsuba; its LLVM variant needs libLLVM 19
-    python bench/bench_pathtrace.py [--spp 128] [--frames 12,18,24]
+    python bench/bench_pathtrace.py [--spp 256] [--frames 12,18,24]
 
 A few frames of the synthetic pour (``pourgen.render.synthetic``: a cup tipping into a
 bowl) are rendered three ways with the same meshes, camera, textures, environment (a
@@ -21,7 +21,10 @@ one shadow-mapped key light, contact and cavity darkening), not a choice of glos
 Inside the visible-liquid mask (our labels), the mean absolute error of ours and of the
 negative against the reference (0-255, over RGB) goes into bench/results.json as
 ``render_vs_pathtraced_liquid_mae`` and ``negative_vs_pathtraced_liquid_mae``; the same
-outside the liquid (where both are ours) says how far the rest of the scene agrees.
+outside the liquid (where both are ours) says how far the rest of the scene agrees. The
+reference is the mean of two halves traced with different seeds; half the error between
+the halves estimates what its own noise adds to those figures (the sky a still pool
+reflects is sampled by only the few paths that reflect, the noisiest part).
 docs/render_vs_pathtraced.png shows the frames side by side. No test needs Mitsuba.
 """
 
@@ -153,7 +156,7 @@ def mae(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
 def main() -> None:
     results, _, rest = results_path_from_args()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spp", type=int, default=128, help="path-traced samples per pixel")
+    parser.add_argument("--spp", type=int, default=256, help="path-traced samples per pixel (two halves)")
     parser.add_argument("--frames", default="8,12,16,20,24,28", help="frames of the 30-frame synthetic pour")
     parser.add_argument("--figure", type=Path, default=FIGURE)
     args = parser.parse_args(rest)
@@ -178,7 +181,7 @@ def main() -> None:
         renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))  # the environment alone behind
         renderer.set_light(ROTATION_DEG)
         shading = LiquidShading(WATER_IOR, WATER_F0, highlights=False)
-        sums = {"ours": [], "negative": [], "ours_outside": []}
+        sums = {"ours": [], "negative": [], "ours_outside": [], "noise": []}
         for k in frames:
             poses, liquid = scene.frame_poses(k), scene.liquid(k)
             ours = renderer.render(camera, poses, liquid, shading, backdrop_m)
@@ -187,18 +190,24 @@ def main() -> None:
                           for n, m in scene.containers.items()}
             started = time.perf_counter()
             mscene = mi.load_dict(mitsuba_scene(mi, tmp, camera, env, ROTATION_DEG, containers, liquid, WATER_IOR))
-            radiance = np.asarray(mi.render(mscene, spp=args.spp, seed=k), np.float64)[..., :3]
+            halves = [np.asarray(mi.render(mscene, spp=args.spp // 2, seed=2 * k + i), np.float64)[..., :3]
+                      for i in range(2)]
             seconds = time.perf_counter() - started
-            reference = np.rint(tone_map(radiance, env.exposure) * 255.0).astype(np.uint8)
+
+            def display(radiance):
+                return np.rint(tone_map(radiance, env.exposure) * 255.0).astype(np.uint8)
+
+            reference = display((halves[0] + halves[1]) / 2.0)
             mask = ours.labels[..., 3] == VISIBLE_LIQUID
             outside = ~mask & (ours.labels[..., 2] == 0)
             figures = (mae(ours.rgb, reference, mask), mae(negative.rgb, reference, mask),
-                       mae(ours.rgb, reference, outside))
+                       mae(ours.rgb, reference, outside), mae(display(halves[0]), display(halves[1]), mask) / 2.0)
             for key, value in zip(sums, figures):
                 sums[key].append((value, int(mask.sum()) if key != "ours_outside" else int(outside.sum())))
-            per_frame.append((k, int(mask.sum()), *figures, seconds))
+            per_frame.append((k, int(mask.sum()), *figures[:3], seconds))
             print(f"frame {k}: {mask.sum()} liquid pixels, MAE ours {figures[0]:.1f}, negative {figures[1]:.1f}, "
-                  f"ours outside the liquid {figures[2]:.1f} (0-255); path-traced in {seconds:.0f} s")
+                  f"ours outside the liquid {figures[2]:.1f}, the reference's noise about {figures[3]:.1f} (0-255); "
+                  f"path-traced in {seconds:.0f} s")
             rows.append((ours.rgb, reference, negative.rgb, mask))
         renderer.release()
 
@@ -207,15 +216,18 @@ def main() -> None:
         return float((values[:, 0] * values[:, 1]).sum() / values[:, 1].sum())
 
     ours_mae, negative_mae, outside_mae = weighted("ours"), weighted("negative"), weighted("ours_outside")
+    noise_mae = weighted("noise")
     print(f"inside the visible liquid, over {len(frames)} frames: ours {ours_mae:.1f}, negative {negative_mae:.1f} "
-          f"(ratio {ours_mae / negative_mae:.2f}); outside it ours {outside_mae:.1f}")
+          f"(ratio {ours_mae / negative_mae:.2f}); outside it ours {outside_mae:.1f}; the reference's own noise "
+          f"about {noise_mae:.1f}")
     where = (f"{len(frames)} frames of the synthetic pour at {WIDTH}x{HEIGHT}, environment {ENV} turned "
              f"{ROTATION_DEG:g} deg, water IOR {WATER_IOR}, against Mitsuba {mi.__version__} {variant} path tracing "
-             f"({args.spp} spp, dielectric liquid, max depth 16)")
+             f"({args.spp} spp in two halves, dielectric liquid, max depth 16)")
     record(results, {
         "render_vs_pathtraced_liquid_mae": (ours_mae, "0-255 MAE",
                                             f"inside the visible-liquid mask; {where}; the negative scores "
-                                            f"{negative_mae:.1f}, the rest of the image {outside_mae:.1f}"),
+                                            f"{negative_mae:.1f}, the rest of the image {outside_mae:.1f}; the "
+                                            f"reference's own noise adds about {noise_mae:.1f}"),
         "negative_vs_pathtraced_liquid_mae": (negative_mae, "0-255 MAE", "the same frames rendered without "
                                               f"liquid, inside the same mask; {where}"),
     })
