@@ -25,6 +25,7 @@ model is wrapped in DistributedDataParallel and only rank 0 writes.
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import time
@@ -39,7 +40,7 @@ from torch.utils.data import DataLoader
 
 from pourgen import __version__
 from pourgen.errors import UserError
-from pourgen.records import write_json
+from pourgen.records import atomic_write_bytes, write_json
 from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
 from train.data import (
     ClipDataset,
@@ -127,9 +128,11 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
 
 
 def _save(path: Path, ckpt: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(ckpt, tmp)
-    os.replace(tmp, path)
+    """Write a checkpoint whole or not at all (fsynced, renamed): a crash or a full disk
+    leaves the previous ``last.pt`` readable for resuming."""
+    buf = io.BytesIO()
+    torch.save(ckpt, buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 Carry = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]  # ((h, c), previous prediction)

@@ -177,3 +177,29 @@ def test_evaluation_carries_the_lstm_state_through_a_sequence(synthetic_dataset,
     with torch.no_grad():
         whole = torch.sigmoid(model(torch.from_numpy(x)[None]))[0, :, 0].numpy()
     assert np.allclose(chunked, whole, atol=1e-5)
+
+
+def test_checkpoints_are_written_whole_and_synced(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    import pourgen.records
+    from pourgen.errors import DiskFull
+    from train.loop import _save
+
+    synced = []
+    real_fsync = os.fsync
+    monkeypatch.setattr(pourgen.records.os, "fsync", lambda fd: (synced.append(fd), real_fsync(fd)))
+    path = tmp_path / "last.pt"
+    _save(path, {"format": 1, "w": torch.arange(3.0)})
+    assert synced, "the checkpoint was renamed into place without an fsync"
+    assert torch.equal(torch.load(path)["w"], torch.arange(3.0))
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pourgen.records.os, "fsync", full)
+    with pytest.raises(DiskFull, match="disk full"):
+        _save(path, {"format": 1, "w": torch.zeros(3)})
+    assert torch.equal(torch.load(path)["w"], torch.arange(3.0))  # the previous one kept
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["last.pt"]  # no partial file left
