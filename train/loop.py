@@ -275,6 +275,10 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         _, positive_rate = target_prior(store, train_seqs)  # over every training frame
         pos_weight = cfg.optim.pos_weight or min(
             cfg.optim.max_pos_weight, (1 - positive_rate) / max(positive_rate, 1e-6))
+        if not init_from:  # (the lstm keeps the output layer of the cnn it starts from)
+            # start at the best constant prediction of the weighted loss, w p / (w p + 1 - p)
+            wp = pos_weight * positive_rate
+            net.init_output_prior(wp / (wp + 1 - positive_rate))
     criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
     module = net
     if where.world > 1:

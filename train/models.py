@@ -141,6 +141,15 @@ class _FCNBase(nn.Module):
         self.fc2 = nn.Sequential(nn.Conv2d(fc_channels, fc_channels, 1), nn.ReLU(inplace=True))
         self.up = Upsample(fc_channels, self.stride)
 
+    def init_output_prior(self, probability: float) -> None:
+        """Set the output bias so the untrained network predicts ``probability`` at every
+        pixel (the prior initialisation of focal-loss detectors, Lin et al. 2017): with
+        rare liquid, a zero bias would start every pixel at 0.5 and spend the first
+        iterations pushing the background down."""
+        q = min(max(float(probability), 1e-6), 1 - 1e-6)
+        with torch.no_grad():
+            self.up.deconv.bias.fill_(float(torch.logit(torch.tensor(q, dtype=torch.float64))))
+
 
 @register("cnn")
 class CNN(_FCNBase):

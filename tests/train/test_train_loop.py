@@ -84,6 +84,27 @@ def test_bad_inputs(synthetic_dataset, tmp_path):
         evaluate([tmp_path / "none.pt"], synthetic_dataset, tmp_path / "e", 1)
 
 
+def test_output_starts_at_the_weighted_losses_best_constant(synthetic_dataset, tmp_path):
+    """Untrained, a network predicts the best constant of its loss everywhere: the
+    training positive rate p unweighted (pos_weight 1), w p / (w p + 1 - p) with liquid
+    weighted w (1/2 for w = (1 - p) / p); the lstm keeps the cnn's output layer."""
+    zero = {"optim.crop_steps": 0, "optim.full_steps": 0}
+    plain = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "p", "cnn", "detection",
+                                  {**zero, "optim.pos_weight": 1.0}, False))
+    p = plain["positive_rate"]
+    assert 0 < p < 0.2
+    assert float(plain["state_dict"]["up.deconv.bias"]) == pytest.approx(float(np.log(p / (1 - p))), abs=1e-5)
+    auto = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "a", "cnn", "detection", zero, False))
+    w = auto["pos_weight"]
+    assert w == pytest.approx(min(100.0, (1 - p) / p), rel=1e-6)  # capped at optim.max_pos_weight
+    # logit of w p / (w p + 1 - p); 0 (probability 1/2) when w = (1 - p) / p
+    assert float(auto["state_dict"]["up.deconv.bias"]) == pytest.approx(float(np.log(w * p / (1 - p))), abs=1e-5)
+    lstm = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "l", "lstm", "detection",
+                                 {**zero, "optim.pos_weight": 3.0,
+                                  "optim.init_from": str(tmp_path / "p" / "final.pt")}, False))
+    assert torch.equal(lstm["state_dict"]["up.deconv.bias"], plain["state_dict"]["up.deconv.bias"])
+
+
 def test_lstm_trains_on_its_own_carried_predictions(synthetic_dataset, tmp_path, monkeypatch):
     """Each training chunk starts from the state and the (detached) probability map the
     chunk before ended with, and a lane's state is zeroed exactly where a sequence
