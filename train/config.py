@@ -68,6 +68,8 @@ class OptimConfig:
     batch: int = setting(4, doc="clips per full-image batch", lo=1)
     unroll: int = setting(32, doc="lstm frames per iteration and lane, the gradient's reach; the "
                           "state runs on over whole sequences (32 / 180 in the paper)", lo=1)
+    streams: int = setting(0, doc="lstm: training sequences played side by side, optim.batch of them "
+                           "trained per iteration in turn (0 = optim.batch; a multiple of it)", lo=0)
     pos_weight: float = setting(0.0, doc="weight of liquid pixels in the loss (0 = (1-p)/p from "
                                 "the training split's positive rate p)", lo=0.0)
     max_pos_weight: float = setting(100.0, doc="cap on the automatic pos_weight", lo=1.0)

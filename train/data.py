@@ -328,22 +328,32 @@ class ClipDataset(Dataset):
 class SequenceStreams:
     """The recurrent network's training data: whole sequences played from frame 0, as at test.
 
-    ``lanes`` streams run side by side (the batch). Each plays training sequences one
-    after another, every one from its first frame to its last (sequence ``e`` of lane
-    ``l`` drawn by (seed, rank, l, e), every sequence equally likely); step ``s`` of
-    training takes the next ``unroll`` frames of every lane. The network carries its
-    state and its own previous prediction from one step to the next, and starts both
-    from zeros where a new sequence begins (``start``), as it does at test. Lane ``l``
-    starts ``l / lanes`` of the way into its first sequence (its state warmed up on the
-    frames before, :meth:`warmup`), so the lanes do not all see a sequence's same phase.
+    ``lanes`` streams run side by side. Each plays training sequences one after
+    another, every one from its first frame to its last (sequence ``e`` of lane ``l``
+    drawn by (seed, rank, l, e), every sequence equally likely). The lanes form
+    ``groups = lanes / batch`` groups of ``batch`` (lane ``l`` in group ``l % groups``),
+    trained in turn: step ``s`` takes the next ``unroll`` frames of every lane of group
+    ``s % groups``. The network carries each group's state and its own previous
+    prediction from one of the group's steps to the next, and starts both from zeros
+    where a new sequence begins (``start``), as it does at test. Lane ``l`` starts
+    ``l / lanes`` of the way into its first sequence (its state warmed up on the frames
+    before, :meth:`warmup`), so the lanes do not all see a sequence's same phase. With
+    one group, consecutive steps see the same ``batch`` pours advance by ``unroll``
+    frames, so a stretch without liquid in a few pours drives many updates in a row;
+    more groups spread consecutive steps over ``lanes`` pours at no cost per step.
     Step ``s`` is a pure function of (seed, rank, s), so a resumed run sees the same data.
     """
 
     def __init__(self, store: FrameStore, seqs: list[Sequence], lanes: int, unroll: int,
-                 seed: int, rank: int = 0):
+                 seed: int, rank: int = 0, batch: int | None = None):
         if not seqs:
             raise UserError("no training sequences")
+        batch = lanes if batch is None else batch
+        if batch < 1 or lanes % batch:
+            raise UserError(f"{lanes} sequence streams cannot be trained {batch} at a time "
+                            "(optim.streams must be a multiple of optim.batch)")
         self.store, self.seqs, self.lanes, self.unroll = store, seqs, lanes, unroll
+        self.per_step, self.groups = batch, lanes // batch
         self.seed, self.rank = seed, rank
         self._episodes: list[list[int]] = [[] for _ in range(lanes)]  # sequence per episode
         self._ends: list[list[int]] = [[] for _ in range(lanes)]  # stream position after each
@@ -382,27 +392,36 @@ class SequenceStreams:
         return {"x": np.concatenate([p[0] for p in pieces]),
                 "y": np.concatenate([p[1] for p in pieces]), "start": np.array(starts)}
 
+    def group(self, g: int) -> list[int]:
+        """The lanes of group ``g``, trained together at steps ``g``, ``g + groups``, ..."""
+        return list(range(g, self.lanes, self.groups))
+
     def batch(self, step: int) -> dict[str, torch.Tensor]:
-        """{"x": (B, U, C, H, W), "y": (B, U, 1, H, W), "start": (B, U) bool} of ``step``."""
-        lanes = [self._lane_frames(l, self.offset(l) + step * self.unroll, self.unroll)
-                 for l in range(self.lanes)]
+        """{"x": (B, U, C, H, W), "y": (B, U, 1, H, W), "start": (B, U) bool, "group": int}
+        of ``step``: the next ``unroll`` frames of each lane of group ``step % groups``."""
+        g, turn = step % self.groups, step // self.groups
+        lanes = [self._lane_frames(l, self.offset(l) + turn * self.unroll, self.unroll)
+                 for l in self.group(g)]
         return {"x": torch.from_numpy(np.stack([d["x"] for d in lanes])),
                 "y": torch.from_numpy(np.stack([d["y"] for d in lanes])[:, :, None].astype(np.float32)),
-                "start": torch.from_numpy(np.stack([d["start"] for d in lanes]))}
+                "start": torch.from_numpy(np.stack([d["start"] for d in lanes])), "group": g}
 
-    def warmup(self) -> dict[str, torch.Tensor]:
-        """The frames before step 0 of every lane, as one batch padded at the front:
-        {"x": (B, W, C, H, W), "start": (B, W) bool} with W the largest offset. A lane
-        with a shorter warm-up is padded with copies of its first frame and starts
-        (``start``) where its sequence does, so its padding is forgotten."""
-        width = max(self.offset(l) for l in range(self.lanes))
+    def warmup(self, g: int = 0) -> dict[str, torch.Tensor]:
+        """The frames before step 0 of every lane of group ``g``, as one batch padded at
+        the front: {"x": (B, W, C, H, W), "start": (B, W) bool} with W the largest offset
+        (0: nothing to warm up). A lane with a shorter warm-up is padded with copies of its
+        first frame and starts (``start``) where its sequence does, so its padding is
+        forgotten."""
+        lanes = self.group(g)
+        width = max(self.offset(l) for l in lanes)
         xs, starts = [], []
-        for lane in range(self.lanes):
+        for lane in lanes:
             n = self.offset(lane)
             seq = self.seqs[self._episode(lane, 0)]
             x, _ = self.store.frames(seq, [0] * (width - n) + list(range(n)))
             start = np.zeros(width, bool)
-            start[width - n if n else 0] = True
+            if width:
+                start[width - n if n else 0] = True
             xs.append(x)
             starts.append(start)
         return {"x": torch.from_numpy(np.stack(xs)), "start": torch.from_numpy(np.stack(starts))}

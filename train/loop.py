@@ -5,10 +5,11 @@
   weights are kept as ``crop.pt``.
 - ``lstm``: initialised from a crop-trained ``cnn`` (``optim.init_from``, or one trained
   first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations as it is tested:
-  ``optim.batch`` lanes each play whole training sequences from frame 0
-  (:class:`train.data.SequenceStreams`), ``optim.unroll`` frames per iteration, the
-  LSTM state and the network's own previous prediction carried (detached) from one
-  iteration to the next and zeroed where a sequence starts. Gradients flow through
+  ``optim.streams`` lanes each play whole training sequences from frame 0
+  (:class:`train.data.SequenceStreams`), ``optim.batch`` of them (a group) trained per
+  iteration in turn, ``optim.unroll`` frames each; each group's LSTM state and the
+  network's own previous prediction are carried (detached) from one of its iterations
+  to the next and zeroed where a sequence starts. Gradients flow through
   ``optim.unroll`` steps; the state spans whole sequences.
 
 The loss is binary cross-entropy on logits with ``pos_weight`` = (1 - p) / p (p: the
@@ -136,6 +137,7 @@ def _save(path: Path, ckpt: dict[str, Any]) -> None:
 
 
 Carry = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]  # ((h, c), previous prediction)
+Carries = list["Carry | None"]  # one per group of lanes (SequenceStreams.group)
 
 
 def _loss(model: nn.Module, kind: str, batch: dict[str, torch.Tensor], criterion: nn.Module,
@@ -150,9 +152,10 @@ def _loss(model: nn.Module, kind: str, batch: dict[str, torch.Tensor], criterion
 
 def recurrent_loss(model: nn.Module, batch: dict[str, torch.Tensor], carry: Carry | None,
                    criterion: nn.Module, device: torch.device) -> tuple[torch.Tensor, Carry]:
-    """The loss of one chunk of every lane (:meth:`SequenceStreams.batch`), fed the state
-    and previous prediction ``carry`` left by the chunk before (None = zeros); returns
-    it with the carry for the next chunk, detached (gradients stop at chunk edges)."""
+    """The loss of one chunk of each lane of a group (:meth:`SequenceStreams.batch`), fed
+    the state and previous prediction ``carry`` left by the group's chunk before (None =
+    zeros); returns it with the carry for the group's next chunk, detached (gradients
+    stop at chunk edges)."""
     x = batch["x"].to(device, non_blocking=True)  # (B, U, C, h, w)
     y = batch["y"].to(device, non_blocking=True)  # (B, U, 1, h, w)
     start = batch["start"].to(device, non_blocking=True)  # (B, U) bool
@@ -162,26 +165,29 @@ def recurrent_loss(model: nn.Module, batch: dict[str, torch.Tensor], carry: Carr
 
 
 @torch.no_grad()
-def warm_carry(model: nn.Module, streams: SequenceStreams, device: torch.device) -> Carry | None:
-    """The carry at step 0: every lane run over the frames before its offset."""
-    w = streams.warmup()
-    if w["x"].shape[1] == 0:
+def warm_carry(model: nn.Module, streams: SequenceStreams, device: torch.device) -> Carries:
+    """The carries at step 0, per group: every lane run over the frames before its offset."""
+    out: Carries = []
+    for g in range(streams.groups):
+        w = streams.warmup(g)
+        if w["x"].shape[1] == 0:
+            out.append(None)
+            continue
+        _, state, prev = model(w["x"].to(device), start=w["start"].to(device), return_state=True)
+        out.append((state, prev))
+    return out
+
+
+def _carry_to_cpu(carries: Carries | None) -> list[dict[str, torch.Tensor] | None] | None:
+    if carries is None:
         return None
-    _, state, prev = model(w["x"].to(device), start=w["start"].to(device), return_state=True)
-    return (state, prev)
+    return [None if c is None else {"h": c[0][0].cpu(), "c": c[0][1].cpu(), "prev": c[1].cpu()}
+            for c in carries]
 
 
-def _carry_to_cpu(carry: Carry | None) -> dict[str, torch.Tensor] | None:
-    if carry is None:
-        return None
-    (h, c), prev = carry
-    return {"h": h.cpu(), "c": c.cpu(), "prev": prev.cpu()}
-
-
-def _carry_from(stored: Mapping[str, torch.Tensor] | None, device: torch.device) -> Carry | None:
-    if stored is None:
-        return None
-    return ((stored["h"].to(device), stored["c"].to(device)), stored["prev"].to(device))
+def _carry_from(stored: list[Mapping[str, torch.Tensor] | None] | None, device: torch.device) -> Carries:
+    return [None if c is None else ((c["h"].to(device), c["c"].to(device)), c["prev"].to(device))
+            for c in stored or []]
 
 
 def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> list[str]:
@@ -299,7 +305,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             "pos_weight": pos_weight, "positive_rate": positive_rate,
             "version": __version__, "torch": torch.__version__, "init_from": init_from or None}
 
-    def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carry | None = None,
+    def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carries | None = None,
                    optimizer: bool = True) -> None:
         if where.main:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -323,8 +329,9 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                 first = min(int(ckpt["step"]), steps)
         net.train()
         if kind == "recurrent":
-            streams = SequenceStreams(store, train_seqs, batch_size, cfg.optim.unroll,
-                                      seed=cfg.seed + 1, rank=where.rank)
+            streams = SequenceStreams(store, train_seqs, cfg.optim.streams or batch_size,
+                                      cfg.optim.unroll, seed=cfg.seed + 1, rank=where.rank,
+                                      batch=batch_size)
             resumed = ckpt is not None and ckpt["phase"] == phase and first > 0
             carry = (_carry_from(ckpt.get("carry"), where.device) if resumed
                      else warm_carry(net, streams, where.device))
@@ -341,7 +348,8 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             batches = enumerate(loader, start=first)
         for step, batch in batches:
             if kind == "recurrent":
-                loss, carry = recurrent_loss(net, batch, carry, criterion, where.device)
+                g = batch["group"]
+                loss, carry[g] = recurrent_loss(net, batch, carry[g], criterion, where.device)
             else:
                 loss = _loss(net, kind, batch, criterion, where.device)
             opt.zero_grad(set_to_none=True)

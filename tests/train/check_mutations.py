@@ -32,8 +32,8 @@ MUTATIONS = {
         "tests/train/test_train_models.py"),
     "the training loop ignoring the carried state and prediction": (
         "train/loop.py",
-        "                loss, carry = recurrent_loss(net, batch, carry, criterion, where.device)",
-        "                loss, carry = recurrent_loss(net, batch, None, criterion, where.device)",
+        "                loss, carry[g] = recurrent_loss(net, batch, carry[g], criterion, where.device)",
+        "                loss, carry[g] = recurrent_loss(net, batch, None, criterion, where.device)",
         LOOP + "test_lstm_trains_on_its_own_carried_predictions"),
     "the state reset per evaluation chunk": (
         "train/evaluate.py",

@@ -85,22 +85,28 @@ def test_clips_are_deterministic(synthetic_dataset, tmp_path):
     assert not np.array_equal(ds[8]["x"], a["x"])
 
 
-def test_streams_play_whole_sequences_from_their_first_frame(synthetic_dataset, tmp_path):
+@pytest.mark.parametrize("lanes,batch", [(3, 3), (6, 3)])
+def test_streams_play_whole_sequences_from_their_first_frame(synthetic_dataset, tmp_path, lanes, batch):
     """Every lane runs through whole sequences in order, frame 0 flagged as a start, the
-    frames before step 0 given to the warm-up: the lstm sees sequences as at test."""
+    frames before step 0 given to the warm-up: the lstm sees sequences as at test. With
+    more lanes than the batch, the groups of lanes take turns."""
     seqs = read_sequences(synthetic_dataset)[:5]
     store = FrameStore("tracking", (64, 48), tmp_path)
-    streams = SequenceStreams(store, seqs, lanes=3, unroll=7, seed=2)
-    warm = streams.warmup()
-    steps = [streams.batch(i) for i in range(12)]  # 84 frames per lane: 3+ sequences of 24
-    for lane in range(3):
+    streams = SequenceStreams(store, seqs, lanes=lanes, unroll=7, seed=2, batch=batch)
+    groups = lanes // batch
+    steps = [streams.batch(i) for i in range(12 * groups)]  # 84 frames per lane: 3+ sequences
+    assert [b["group"] for b in steps] == [i % groups for i in range(12 * groups)]
+    for lane in range(lanes):
+        g, row = lane % groups, lane // groups
+        assert streams.group(g)[row] == lane
+        warm, mine = streams.warmup(g), steps[g::groups]
         n = streams.offset(lane)
-        assert n == 24 * lane // 3
-        x = torch.cat([warm["x"][lane, warm["x"].shape[1] - n:]] + [b["x"][lane] for b in steps])
-        y = torch.cat([b["y"][lane, :, 0] for b in steps])
-        start = torch.cat([warm["start"][lane, warm["x"].shape[1] - n:]] + [b["start"][lane] for b in steps])
+        assert n == 24 * lane // lanes
+        x = torch.cat([warm["x"][row, warm["x"].shape[1] - n:]] + [b["x"][row] for b in mine])
+        y = torch.cat([b["y"][row, :, 0] for b in mine])
+        start = torch.cat([warm["start"][row, warm["x"].shape[1] - n:]] + [b["start"][row] for b in mine])
         if n:
-            assert bool(warm["start"][lane, warm["x"].shape[1] - n])
+            assert bool(warm["start"][row, warm["x"].shape[1] - n])
         firsts = torch.nonzero(start).flatten().tolist()
         assert firsts[:4] == [0, 24, 48, 72]  # one whole sequence after another
         for f in firsts[:3]:
@@ -108,8 +114,11 @@ def test_streams_play_whole_sequences_from_their_first_frame(synthetic_dataset, 
             want_x, want_y = store.frames(seqs[j], range(24))
             assert np.array_equal(x[f : f + 24].numpy(), want_x)
             assert np.array_equal(y[max(f - n, 0) : f - n + 24].numpy(), want_y[max(n - f, 0):])
-    again = SequenceStreams(store, seqs, lanes=3, unroll=7, seed=2).batch(5)
-    assert all(torch.equal(again[k], steps[5][k]) for k in again)
+    again = SequenceStreams(store, seqs, lanes=lanes, unroll=7, seed=2, batch=batch).batch(5)
+    assert again["group"] == steps[5]["group"]
+    assert all(torch.equal(again[k], steps[5][k]) for k in ("x", "y", "start"))
+    with pytest.raises(UserError, match="multiple of optim.batch"):
+        SequenceStreams(store, seqs, lanes=4, unroll=7, seed=2, batch=3)
 
 
 def test_crops_center_on_liquid(synthetic_dataset, tmp_path):

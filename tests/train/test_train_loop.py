@@ -105,10 +105,12 @@ def test_output_starts_at_the_weighted_losses_best_constant(synthetic_dataset, t
     assert torch.equal(lstm["state_dict"]["up.deconv.bias"], plain["state_dict"]["up.deconv.bias"])
 
 
-def test_lstm_trains_on_its_own_carried_predictions(synthetic_dataset, tmp_path, monkeypatch):
-    """Each training chunk starts from the state and the (detached) probability map the
-    chunk before ended with, and a lane's state is zeroed exactly where a sequence
-    begins: the network is trained as it is tested, never fed the truth."""
+@pytest.mark.parametrize("streams", [0, 4])
+def test_lstm_trains_on_its_own_carried_predictions(synthetic_dataset, tmp_path, monkeypatch, streams):
+    """Each training chunk starts from the state and the (detached) probability map its
+    group's chunk before ended with, and a lane's state is zeroed exactly where a
+    sequence begins: the network is trained as it is tested, never fed the truth. With
+    4 streams at batch 2 the two groups of lanes take turns."""
     calls = []
     forward = LSTMCNN.forward
 
@@ -121,19 +123,22 @@ def test_lstm_trains_on_its_own_carried_predictions(synthetic_dataset, tmp_path,
     monkeypatch.setattr(LSTMCNN, "forward", spy)
     assert {s.frames for s in read_sequences(synthetic_dataset)} == {24}
     train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking",
-          {"optim.full_steps": 8, "optim.unroll": 5}, False)
-    assert len(calls) == 8 and all(c["out"][0].shape[1] == 5 for c in calls)
-    for before, now in zip(calls, calls[1:]):
+          {"optim.full_steps": 8, "optim.unroll": 5, "optim.streams": streams}, False)
+    lanes = streams or TINY["optim"]["batch"]
+    groups = lanes // TINY["optim"]["batch"]
+    assert len(calls) == 8 and all(c["out"][0].shape[:2] == (2, 5) for c in calls)
+    for before, now in zip(calls, calls[groups:]):  # the same group's chunks in turn
         logits, (h, c), last = before["out"]
         assert now["prev"] is not None and now["state"] is not None
         assert torch.equal(now["prev"], torch.sigmoid(logits[:, -1]).detach())
         assert not now["prev"].requires_grad and torch.equal(now["state"][0], h.detach())
         assert torch.equal(now["state"][1], c.detach())
-    starts = torch.cat([c["start"] for c in calls], dim=1)  # (lanes, 40)
-    for lane in range(starts.shape[0]):
-        offset = 24 * lane // starts.shape[0]
-        want = [(offset + j) % 24 == 0 for j in range(starts.shape[1])]
-        assert starts[lane].tolist() == want
+    for g in range(groups):
+        starts = torch.cat([c["start"] for c in calls[g::groups]], dim=1)  # (2, 5 * turns)
+        for row, lane in enumerate(range(g, lanes, groups)):
+            offset = 24 * lane // lanes
+            want = [(offset + j) % 24 == 0 for j in range(starts.shape[1])]
+            assert starts[row].tolist() == want
 
 
 def test_lstm_resumes_exactly(synthetic_dataset, tmp_path):
