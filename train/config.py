@@ -73,6 +73,9 @@ class OptimConfig:
     pos_weight: float = setting(0.0, doc="weight of liquid pixels in the loss (0 = (1-p)/p from "
                                 "the training split's positive rate p)", lo=0.0)
     max_pos_weight: float = setting(100.0, doc="cap on the automatic pos_weight", lo=1.0)
+    average: float = setting(0.0, doc="decay of the exponential moving average of the weights that "
+                             "checkpoints keep for testing (0 = the last weights; 0.99 averages about "
+                             "the last 100 iterations)", lo=0.0, hi=0.9999)
     grad_clip: float = setting(5.0, doc="gradient norm clip (0 = off)", lo=0.0)
     init_from: str = setting("", doc="lstm: crop-trained cnn checkpoint (empty = train one first)")
     log_every: int = setting(20, doc="iterations between loss logs", lo=1)

@@ -13,7 +13,9 @@
   ``optim.unroll`` steps; the state spans whole sequences.
 
 The loss is binary cross-entropy on logits with ``pos_weight`` = (1 - p) / p (p: the
-training split's positive pixel rate) unless set. Checkpoints (``last.pt`` every
+training split's positive pixel rate) unless set. With ``optim.average``, checkpoints
+hold an exponential moving average of the weights (what evaluation and the lstm's
+initialisation read; the trained weights ride along for resuming). Checkpoints (``last.pt`` every
 ``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
 config, the split, the phase and the iteration (and the lstm's carried state), and
 resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i). With
@@ -273,7 +275,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     opt = torch.optim.Adam(net.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
 
     if ckpt is not None:
-        net.load_state_dict(ckpt["state_dict"])
+        net.load_state_dict(ckpt.get("trained_state_dict") or ckpt["state_dict"])
         opt.load_state_dict(ckpt["optimizer"])
         pos_weight = float(ckpt["pos_weight"])
         positive_rate = float(ckpt["positive_rate"])
@@ -287,6 +289,12 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             net.init_output_prior(wp / (wp + 1 - positive_rate))
     criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
     module = net
+    decay = cfg.optim.average
+    averaged = None  # the moving average of the weights, when optim.average > 0
+    if decay > 0:
+        averaged = {k: v.detach().clone() for k, v in module.state_dict().items()}
+        if ckpt is not None:
+            averaged = {k: v.to(where.device) for k, v in ckpt["state_dict"].items()}
     if where.world > 1:
         net = nn.parallel.DistributedDataParallel(
             net, device_ids=[where.device.index] if where.device.type == "cuda" else None)
@@ -309,7 +317,9 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                    optimizer: bool = True) -> None:
         if where.main:
             path.parent.mkdir(parents=True, exist_ok=True)
-            _save(path, {**base, "state_dict": module.state_dict(),
+            weights = module.state_dict()
+            _save(path, {**base, "state_dict": weights if averaged is None else averaged,
+                         "trained_state_dict": None if averaged is None else weights,
                          "optimizer": opt.state_dict() if optimizer else None,
                          "phase": phase, "step": step, "done": done,
                          "carry": _carry_to_cpu(carry)})
@@ -357,6 +367,10 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             if cfg.optim.grad_clip > 0:
                 nn.utils.clip_grad_norm_(net.parameters(), cfg.optim.grad_clip)
             opt.step()
+            if averaged is not None:
+                with torch.no_grad():
+                    for k, v in module.state_dict().items():
+                        averaged[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
             loss_value, done_steps = float(loss.detach()), step + 1
             if writer is not None and (done_steps % cfg.optim.log_every == 0 or done_steps == steps):
                 writer.add_scalar(f"{phase}/loss", loss_value, done_steps)

@@ -229,3 +229,28 @@ def test_checkpoints_are_written_whole_and_synced(tmp_path, monkeypatch):
         _save(path, {"format": 1, "w": torch.zeros(3)})
     assert torch.equal(torch.load(path)["w"], torch.arange(3.0))  # the previous one kept
     assert sorted(p.name for p in tmp_path.iterdir()) == ["last.pt"]  # no partial file left
+
+
+def test_checkpoints_keep_the_moving_average_of_the_weights(synthetic_dataset, tmp_path):
+    """With optim.average = d, a checkpoint's weights are a_k = d a_(k-1) + (1 - d) w_k
+    over the trained weights w_k (a_0 = w_0, the initialisation), the trained ones kept
+    beside them; a resumed run continues both exactly."""
+    avg = {"optim.average": 0.5, "optim.crop_steps": 0, "optim.snapshot_every": 1}
+    w0 = _weights(train(TINY, synthetic_dataset, tmp_path / "init", "cnn", "detection",
+                        {**avg, "optim.full_steps": 0}, False))
+    final = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "run", "cnn", "detection",
+                                  {**avg, "optim.full_steps": 2}, False))
+    snap = load_checkpoint(tmp_path / "run" / "snapshots" / "full_000001.pt")
+    w1, w2 = snap["trained_state_dict"], final["trained_state_dict"]
+    assert not torch.equal(w1["up.deconv.weight"], w2["up.deconv.weight"])
+    for k in w0:
+        a1 = 0.5 * w0[k] + 0.5 * w1[k]
+        assert torch.allclose(snap["state_dict"][k], a1, atol=1e-6)
+        assert torch.allclose(final["state_dict"][k], 0.5 * a1 + 0.5 * w2[k], atol=1e-6)
+    part = train(TINY, synthetic_dataset, tmp_path / "part", "cnn", "detection",
+                 {**avg, "optim.full_steps": 1, "optim.checkpoint_every": 1}, False)
+    part.unlink()
+    resumed = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "part", "cnn", "detection",
+                                    {**avg, "optim.full_steps": 2, "optim.checkpoint_every": 1}, True))
+    for key in ("state_dict", "trained_state_dict"):
+        assert all(torch.equal(final[key][k], resumed[key][k]) for k in w0)
