@@ -330,14 +330,18 @@ class Renderer:
         :meth:`set_backdrop_overlay`) seen behind it; uploaded as a mip-mapped float16 texture."""
         if env is self.env:
             return
-        radiance = np.ascontiguousarray(env.radiance, dtype="f2")
+        # RGBA: four half floats per texel (8 bytes) sample faster in llvmpipe than three.
+        radiance = np.ascontiguousarray(np.concatenate([env.radiance, np.ones_like(env.radiance[..., :1])], axis=-1),
+                                        dtype="f2")
         h, w = radiance.shape[:2]
         if self.env_texture is not None:
             self.env_texture.release()
-        tex = self.ctx.texture((w, h), 3, radiance.tobytes(), dtype="f2")
+        tex = self.ctx.texture((w, h), 4, radiance.tobytes(), dtype="f2")
         tex.repeat_x, tex.repeat_y = True, False
         tex.build_mipmaps()
-        tex.filter = (self.mgl.LINEAR_MIPMAP_LINEAR, self.mgl.LINEAR)
+        # Each lookup names its level (a coat's blur is one level for the whole surface):
+        # the nearest level, bilinear, reads half the texels of blending two.
+        tex.filter = (self.mgl.LINEAR_MIPMAP_NEAREST, self.mgl.LINEAR)
         self.env, self.env_texture = env, tex
 
     def set_environment_radiance(self, name: str, radiance: np.ndarray) -> None:
