@@ -47,7 +47,7 @@ ENV_BACKDROP_DISTANCE_M = 0.8 * FAR_M
 REFLECTION_STEP_M = 0.015  # 16 steps: what a reflection meets within 24 cm is found on screen
 MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
 CONTACT_DARKENING = 0.6  # share of the sky a container standing on the table hides at its edge
-GL_SRGB8, GL_SRGB8_ALPHA8 = 0x8C41, 0x8C43
+GL_SRGB8_ALPHA8 = 0x8C43
 
 
 def tone_map(radiance: np.ndarray, exposure: float) -> np.ndarray:
@@ -269,6 +269,8 @@ class Renderer:
         are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
         components = 4 if key == "overlay" else 3
         image = np.ascontiguousarray(np.asarray(image)[..., :components], dtype=np.uint8)
+        if components == 3:  # four bytes per texel sample faster in llvmpipe than three
+            image = np.concatenate([image, np.full_like(image[..., :1], 255)], axis=-1)
         h, w = image.shape[:2]
         if key == "table" and key in self._mipmapped and np.array_equal(self._mipmapped[key], image):
             return  # mip-map generation is slow on llvmpipe: keep the one already built
@@ -277,8 +279,8 @@ class Renderer:
             if tex is not None:
                 tex.release()
             # Albedo textures are sRGB (decoded to linear by the sampler); a video frame is shown as it is.
-            srgb = {3: GL_SRGB8, 4: GL_SRGB8_ALPHA8}[components] if key != "backdrop" else None
-            tex = self.ctx.texture((w, h), components, alignment=1, internal_format=srgb)
+            srgb = GL_SRGB8_ALPHA8 if key != "backdrop" else None
+            tex = self.ctx.texture((w, h), 4, alignment=1, internal_format=srgb)
             tex.repeat_x = tex.repeat_y = key not in ("backdrop", "overlay")
             self.textures[key] = tex
         tex.write(image.tobytes())
