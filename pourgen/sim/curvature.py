@@ -8,12 +8,14 @@ the higher pressure), see :func:`pourgen.sim.kernels.gas_density`.
 
 The curvature is kappa = div n of the unit normal n pointing out of the liquid, by finite
 differences of a smoothed fill (Bogner, Ruede & Harting, Phys. Rev. E 93, 043302, 2016,
-their "finite-difference" method), in two passes per step:
+their "finite-difference" method), in three passes per step (:func:`interface_curvature`):
 
-* :func:`normals`: at every cell within one cell (26-neighbourhood) of an interface cell,
-  n = -grad(S phi) / |grad(S phi)|, with S the binomial smoothing (1, 2, 1)^3 / 64 and the
-  gradient the isotropic 27-point (Sobel) difference; both are separable and together a
-  5 x 5 x 5 stencil, per axis [-1, -2, 0, 2, 1] / 8 across and (1, 4, 6, 4, 1) / 16 along.
+* :func:`smooth_fill`: S phi, the binomial smoothing (1, 2, 1)^3 / 64 of the fill, at cells
+  within one cell (26-neighbourhood) of an interface cell (elsewhere S phi = phi).
+* :func:`normals`: at the same cells, n = -grad(S phi) / |grad(S phi)| by the isotropic
+  27-point (Sobel) difference; the two together are the 5 x 5 x 5 stencil [-1, -2, 0, 2, 1]
+  / 8 across and (1, 4, 6, 4, 1) / 16 along each axis, computed as two 27-point passes
+  (54 reads per cell instead of 125).
 * :func:`curvatures`: at interface cells, kappa = div n by the same 27-point difference of
   the neighbours' normals: the curvature of the smoothed fill's level set through the cell
   centre.
@@ -29,12 +31,23 @@ capillary speed instead of decaying. A local surface fit (Bogner et al.'s triang
 paraboloid fit) needs a per-cell least-squares fit over a varying set of neighbours: more
 code and branching per cell for no better mean at these radii.
 
-Solid cells in a stencil take the fill (for the gradient) or the normal (for the
-divergence) of the nearest non-solid cell towards the stencil's centre, along one axis
-where possible: behind a flat wall they repeat the values in front of it, so a level
-surface meeting a wall stays flat (a neutral, 90 degree contact). Taking the centre
-cell's own value instead bends the fill's level sets at every wall: still water in a
-tank then moved at 3.8 cm/s. Periodic axes wrap; the grid's padding is solid.
+Walls: a neutral, 90 degree contact angle, in the manner of Bogner's dissertation (2017,
+sec. 4.4.2.1) and waLBerla's free-surface code (fill reflected into obstacle cells, the
+normal at the wall extrapolated to the contact angle): a wall mirrors the liquid.
+In each 27-point stencil a solid neighbour takes the value of the open cell it mirrors:
+its offset moved back towards the centre along the fewest axes that reach an open cell
+(one axis at a flat wall, two at an edge where two walls meet). The fill behind the wall
+is the fill in front of it (zero gradient through the wall), and a normal behind it is the
+normal in front with its components across the wall reversed, as the mirror image of a
+surface has them. A level surface meeting walls is then exactly level (kappa 0 to
+rounding, edges included), and half a sphere centred on a wall has the whole sphere's
+curvature at the contact line. Measured against the earlier treatment (solid cells took
+the nearest open cell along one axis, else the centre's own fill, and normals unreflected):
+at the vertical edges of a tank, where no single axis reaches an open cell, the top layer's
+fill of 0.99 read as a concave corner (kappa -0.036 per cell), which pulled still water up
+the corners into new interface cells, 2.35 cm/s after 0.2 s (now 2.3 mm/s, as without
+surface tension); a half sphere against a wall had 0.70-0.74 of its curvature next to the
+wall. Periodic axes wrap; the grid's padding is solid.
 
 |kappa| is capped at ``KAPPA_MAX`` (a radius of one cell in both directions): sharper
 features are not resolved, and their estimates are noise.
@@ -49,10 +62,9 @@ KAPPA_MAX = 2.0
 #: below this |grad phi| (1/cell) a cell has no meaningful normal (uniform fill around it).
 GRAD_MIN = 1e-6
 
-# 27-point isotropic difference (Sobel): weights 4, 2, 1 for face, edge, corner over 32
+# the 26 neighbours
 _OFFSETS = tuple((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
                  if (a, b, c) != (0, 0, 0))
-_SOBEL = {1: 4.0 / 32.0, 2: 2.0 / 32.0, 3: 1.0 / 32.0}
 
 F32 = U8 = V3 = ti.template()
 
@@ -75,34 +87,38 @@ def _index(i, j, k, o, n, periodic: ti.template()):
                       _at(k, o[2], n[2], periodic[2])])
 
 
+# the axis subsets of a neighbour offset to move back to the centre, fewest first
+_SHRINK = ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1), (1, 1, 1))
+
+
 @ti.func
 def _stand_in(flag: ti.template(), i, j, k, o, n, periodic: ti.template()):
-    """Padded index of the cell whose value the cell at offset o of (i, j, k) gives: itself
-    unless solid, else the first non-solid of o moved towards the centre along one axis
-    (x, y, z; one step, then two), then along all axes at once (ending at the centre,
-    which is never solid here). Behind a flat wall the first suffices: the wall's cells
-    repeat the values in front of them (zero gradient through the wall)."""
+    """The cell whose value stands in for the neighbour at offset o (each |o_a| <= 1) of
+    (i, j, k), and the wall's reflection: returns (padded index, flip), flip (3,) +-1.
+
+    A non-solid neighbour stands for itself (flip all +1). A solid one is mirrored out of
+    the wall: o's components are moved back to the centre, the fewest axes first (x, y,
+    z among equals), until the cell is not solid; the axes moved are those the wall
+    crosses (one at a flat wall, two at an edge where two walls meet; the centre itself is
+    never solid here). So the fill behind a wall is the fill in front of it (zero gradient
+    through the wall), and a normal behind it is the one in front with its components
+    across the wall reversed (flip -1): a surface meeting a wall at 90 degrees, the
+    neutral contact angle, gets no curvature from the wall."""
     idx = _index(i, j, k, o, n, periodic)
+    flip = ti.Vector([1.0, 1.0, 1.0])
     if flag[idx] & L.SOLID:
         found = False
-        for a in ti.static(range(3)):
-            q = o
-            while not found and q[a] != 0:
-                q[a] -= 1 if q[a] > 0 else -1
-                cand = _index(i, j, k, q, n, periodic)
-                if (flag[cand] & L.SOLID) == 0:
-                    idx = cand
-                    found = True
-        q = o
-        while not found and (q != 0).any():
-            for a in ti.static(range(3)):
-                if q[a] != 0:
-                    q[a] -= 1 if q[a] > 0 else -1
-            cand = _index(i, j, k, q, n, periodic)
-            if (flag[cand] & L.SOLID) == 0:
-                idx = cand
+        for sh in ti.static(_SHRINK):
+            keep = ti.Vector([1 - sh[0], 1 - sh[1], 1 - sh[2]])
+            cand = _index(i, j, k, o * keep, n, periodic)
+            if not found and (flag[cand] & L.SOLID) == 0:
                 found = True
-    return idx
+                idx = cand
+                for a in ti.static(range(3)):
+                    if ti.static(sh[a]):
+                        if o[a] != 0:
+                            flip[a] = -1.0
+    return idx, flip
 
 
 @ti.func
@@ -116,32 +132,38 @@ def _near_interface(i, j, k, n, flag: ti.template(), periodic: ti.template()):
 
 
 @ti.func
-def _smooth_weight(d):
-    """(1, 4, 6, 4, 1) / 16 at d = -2..2."""
-    return (6.0 - 1.5 * ti.abs(d) - 0.5 * d * d) / 16.0
+def _weight(dx, dy, dz):
+    """2^(3 - |dx| - |dy| - |dz|): the 27-point binomial weights (1, 2, 1)^3 (sum 64), and
+    times the offset / 32 the isotropic (Sobel) difference, 4, 2, 1 for face, edge and
+    corner neighbours."""
+    return ti.cast(1 << (3 - (ti.abs(dx) + ti.abs(dy) + ti.abs(dz))), ti.f32)
 
 
 @ti.func
-def _diff_weight(d):
-    """(-1, -2, 0, 2, 1) / 8 at d = -2..2: the central difference of the smoothing."""
-    w = 0.0
-    if d != 0:
-        w = (1.0 if d > 0 else -1.0) * (3.0 - ti.abs(d)) / 8.0
-    return w
-
-
-@ti.func
-def _normal_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), normal: ti.template(),
+def _smooth_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), smooth: ti.template(),
                  periodic: ti.template()):
-    fl = flag[i, j, k]
-    if (fl & L.SOLID) == 0 and _near_interface(i, j, k, n, flag, periodic):
+    if (flag[i, j, k] & L.SOLID) == 0:
+        v = phi[i, j, k]
+        # away from the interface the neighbourhood is all liquid or all gas: S phi = phi
+        if _near_interface(i, j, k, n, flag, periodic):
+            acc = 0.0
+            # loops, not unrolled: 27 cells with stand-in searches compile to much code
+            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+                src, _ = _stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)
+                acc += _weight(dx, dy, dz) * phi[src]
+            v = acc / 64.0
+        smooth[i, j, k] = v
+
+
+@ti.func
+def _normal_cell(i, j, k, n, flag: ti.template(), smooth: ti.template(), normal: ti.template(),
+                 periodic: ti.template()):
+    if (flag[i, j, k] & L.SOLID) == 0 and _near_interface(i, j, k, n, flag, periodic):
         g = ti.Vector([0.0, 0.0, 0.0])
-        # a loop, not unrolled: 125 cells with stand-in searches compile to too much code
-        for dx, dy, dz in ti.ndrange((-2, 3), (-2, 3), (-2, 3)):
-            v = phi[_stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)]
-            sx, sy, sz = _smooth_weight(dx), _smooth_weight(dy), _smooth_weight(dz)
-            g += v * ti.Vector([_diff_weight(dx) * sy * sz, sx * _diff_weight(dy) * sz,
-                                sx * sy * _diff_weight(dz)])
+        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            o = ti.Vector([dx, dy, dz])
+            src, _ = _stand_in(flag, i, j, k, o, n, periodic)
+            g += (_weight(dx, dy, dz) / 32.0 * smooth[src]) * o
         norm = g.norm()
         nv = ti.Vector([0.0, 0.0, 0.0])
         if norm > GRAD_MIN:
@@ -149,34 +171,52 @@ def _normal_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), normal: ti
         normal[i, j, k] = nv
 
 
-@ti.kernel
-def normals(flag: U8, phi: F32, normal: V3, periodic: ti.template(), loop3d: ti.template()):
-    """Unit normals (out of the liquid) of the smoothed fill near interface cells.
-
-    flag: (X, Y, Z) u8 padded cell flags; phi: (X, Y, Z) float32 fill; normal: (X, Y, Z)
-    x 3 float32, written only within one cell of an interface cell (zero where the fill
-    around is uniform), read only there by :func:`curvatures`.
-    """
-    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
-    if ti.static(loop3d):
-        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _normal_cell(i, j, k, n, flag, phi, normal, periodic)
-    else:
-        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-            for k in range(1, n[2] + 1):
-                _normal_cell(i, j, k, n, flag, phi, normal, periodic)
-
-
 @ti.func
 def _curvature_cell(i, j, k, n, flag: ti.template(), normal: ti.template(),
                     curv: ti.template(), periodic: ti.template()):
     if flag[i, j, k] & L.INTERFACE:
         kappa = 0.0
-        for o in ti.static(_OFFSETS):
-            nv = normal[_stand_in(flag, i, j, k, ti.Vector(o), n, periodic)]
-            kappa += ti.static(_SOBEL[abs(o[0]) + abs(o[1]) + abs(o[2])]) * (
-                o[0] * nv[0] + o[1] * nv[1] + o[2] * nv[2])
+        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            src, flip = _stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)
+            nv = normal[src] * flip
+            kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
         curv[i, j, k] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
+
+
+@ti.kernel
+def smooth_fill(flag: U8, phi: F32, smooth: F32, periodic: ti.template(), loop3d: ti.template()):
+    """S phi, the fill smoothed by (1, 2, 1)^3 / 64, at every non-solid cell.
+
+    flag: (X, Y, Z) u8 padded cell flags; phi: (X, Y, Z) float32 fill; smooth: (X, Y, Z)
+    float32, written at non-solid cells (phi itself where no interface cell is within one
+    cell, where smoothing would not change it).
+    """
+    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _smooth_cell(i, j, k, n, flag, phi, smooth, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _smooth_cell(i, j, k, n, flag, phi, smooth, periodic)
+
+
+@ti.kernel
+def normals(flag: U8, smooth: F32, normal: V3, periodic: ti.template(), loop3d: ti.template()):
+    """Unit normals (out of the liquid) of the smoothed fill near interface cells.
+
+    flag as in :func:`smooth_fill`; smooth: its output; normal: (X, Y, Z) x 3 float32,
+    written only within one cell of an interface cell (zero where the fill around is
+    uniform), read only there by :func:`curvatures`.
+    """
+    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _normal_cell(i, j, k, n, flag, smooth, normal, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _normal_cell(i, j, k, n, flag, smooth, normal, periodic)
 
 
 @ti.kernel
@@ -195,3 +235,12 @@ def curvatures(flag: U8, normal: V3, curv: F32, periodic: ti.template(),
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
                 _curvature_cell(i, j, k, n, flag, normal, curv, periodic)
+
+
+def interface_curvature(flag, phi, normal, curv, periodic: tuple, loop3d: bool) -> None:
+    """The three passes, in order: ``curv`` (X, Y, Z) float32 ends with kappa at interface
+    cells; elsewhere it holds the smoothed fill, its scratch use in between (no other
+    cell's curvature is read). Fields as in :func:`smooth_fill` and :func:`normals`."""
+    smooth_fill(flag, phi, curv, periodic, loop3d)
+    normals(flag, curv, normal, periodic, loop3d)
+    curvatures(flag, normal, curv, periodic, loop3d)

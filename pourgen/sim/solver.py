@@ -346,8 +346,8 @@ class FreeSurfaceLBM:
         for _ in range(int(n)):
             src, dst = self._f[self._cur], self._f[1 - self._cur]
             if tension:
-                C.normals(self._flag, self._phi, self._normal, per, self.loop3d)
-                C.curvatures(self._flag, self._normal, self._curv, per, self.loop3d)
+                C.interface_curvature(self._flag, self._phi, self._normal, self._curv, per,
+                                      self.loop3d)
             K.stream_collide(src, dst, self._flag, self._bulk, self._mass, self._massex,
                              self._phi, self._rho, self._wall_u, self._bad, self.steps + 1,
                              self._tau0, self._les_c, self._g, self._les_c > 0.0,
