@@ -48,8 +48,8 @@ class Units:
         gravity_m_s2: magnitude of gravity, acting along -z.
         speed_scale_m_s: the SI speed that maps to ``lattice_speed_limit``.
         lattice_speed_limit: the lattice speed given to ``speed_scale_m_s``.
-        surface_tension_n_m: surface tension of the liquid against air, N/m (0: none;
-            water's is WATER_SURFACE_TENSION_N_M, what a pour's SimConfig sets by default).
+        surface_tension_n_m: surface tension of the liquid against air, N/m; by default
+            water's, WATER_SURFACE_TENSION_N_M (0 turns it off).
         density_kg_m3: the liquid's density (converts surface tension and pressure).
     """
 
@@ -60,7 +60,7 @@ class Units:
     gravity_m_s2: float = 9.81
     speed_scale_m_s: float = 1.0
     lattice_speed_limit: float = 0.1
-    surface_tension_n_m: float = 0.0
+    surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M
     density_kg_m3: float = WATER_DENSITY_KG_M3
 
     def __post_init__(self) -> None:
@@ -123,7 +123,7 @@ class Units:
         gravity_m_s2: float = 9.81,
         lattice_speed_limit: float = 0.1,
         free_fall_height_m: float | None = None,
-        surface_tension_n_m: float = 0.0,
+        surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M,
         density_kg_m3: float = WATER_DENSITY_KG_M3,
     ) -> Units:
         """Choose dx from the longest side and dt from the fastest expected speed.
@@ -140,7 +140,7 @@ class Units:
             gravity_m_s2: gravity magnitude (along -z).
             lattice_speed_limit: lattice speed given to the speed scale.
             free_fall_height_m: height over which liquid may fall freely; 0 to ignore.
-            surface_tension_n_m: surface tension, N/m (0: none).
+            surface_tension_n_m: surface tension, N/m (default water's; 0: none).
             density_kg_m3: the liquid's density.
         """
         if len(domain_m) != 3 or not all(float(v) > 0 for v in domain_m):

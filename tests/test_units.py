@@ -55,9 +55,8 @@ def test_as_dict_is_plain():
 
 def test_surface_tension_in_lattice_units():
     """sigma dt^2 / (rho dx^3): mass in units of rho dx^3, so a lattice pressure times
-    rho dx^2 / dt^2 is pascals; none unless set (a pour's SimConfig sets water's 0.072)."""
-    u = Units.from_resolution((0.01, 0.01, 0.01), 32, max_speed_m_s=1.0, free_fall_height_m=0.0,
-                              surface_tension_n_m=0.072)
+    rho dx^2 / dt^2 is pascals; water's 0.072 N/m unless set (0 turns it off)."""
+    u = Units.from_resolution((0.01, 0.01, 0.01), 32, max_speed_m_s=1.0, free_fall_height_m=0.0)
     assert u.surface_tension_n_m == 0.072 and u.density_kg_m3 == 998.0
     assert u.surface_tension_lattice == pytest.approx(0.072 * u.dt_s**2 / (998.0 * u.dx_m**3))
     # the Laplace jump of a drop of R cells, in lattice pressure, is 2 sigma_lattice / R
@@ -67,7 +66,7 @@ def test_surface_tension_in_lattice_units():
     d = u.as_dict()
     assert d["surface_tension_n_m"] == 0.072 and d["surface_tension_lattice"] > 0
     off = Units.from_resolution((0.01, 0.01, 0.01), 32, max_speed_m_s=1.0,
-                                free_fall_height_m=0.0)
+                                free_fall_height_m=0.0, surface_tension_n_m=0.0)
     assert off.surface_tension_lattice == 0.0 and off.capillary_dt_limit_s == math.inf
 
 
@@ -77,14 +76,14 @@ def test_capillary_time_step_limit_is_enforced():
     args = {"domain_m": (0.0032, 0.0032, 0.0032), "cells_longest": 32, "max_speed_m_s": 0.01,
             "free_fall_height_m": 0.0, "gravity_m_s2": 0.0}
     with pytest.raises(UserError, match=r"capillary limit sqrt\(rho dx\^3 / \(2 pi sigma\)\)") as err:
-        Units.from_resolution(**args, surface_tension_n_m=0.072)
+        Units.from_resolution(**args)
     message = str(err.value)
     assert "\n" not in message and "raise max_speed_m_s" in message and "surface tension" in message
     limit = math.sqrt(998.0 * 1e-4**3 / (2 * math.pi * 0.072))
     assert f"{limit:.3g} s" in message
     # the same grid without surface tension, or with steps under the limit, is accepted
-    Units.from_resolution(**args)
-    ok = Units.from_resolution(**dict(args, max_speed_m_s=0.5), surface_tension_n_m=0.072)
+    Units.from_resolution(**args, surface_tension_n_m=0.0)
+    ok = Units.from_resolution(**dict(args, max_speed_m_s=0.5))
     assert ok.dt_s < ok.capillary_dt_limit_s
 
 

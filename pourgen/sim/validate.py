@@ -16,8 +16,9 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
 * ``capillary-wave``: a standing capillary-gravity wave on a deep layer; its frequency
   against the linear dispersion relation omega^2 = (g k + sigma k^3 / rho) tanh(k h).
 
-``laplace`` and ``capillary-wave`` set water's surface tension; the others run without
-(``Units`` defaults to none; a pour's ``SimConfig`` to water's).
+The free-surface cases run with water's surface tension, 0.072 N/m (``Units``' default,
+as in a pour), its walls a neutral 90 degree contact (:mod:`pourgen.sim.curvature`);
+``poiseuille`` has no free surface and no surface tension.
 
 Each returns a dict of figures (also in ``meta.json``).
 """
@@ -305,7 +306,8 @@ def _poiseuille(out: Path, size: str, arch: str):
     u_max = g * gap**2 / (8 * nu)
     dx = gap / n
     units = Units.from_resolution((gap, 4 * dx, 4 * dx), n, max_speed_m_s=u_max,
-                                  viscosity_m2_s=nu, gravity_m_s2=g, free_fall_height_m=0.0)
+                                  viscosity_m2_s=nu, gravity_m_s2=g, free_fall_height_m=0.0,
+                                  surface_tension_n_m=0.0)
     s = _solver(units, arch, smagorinsky=0.0, free_surface=False,
                 periodic=(False, True, True))
     # the slowest mode decays as exp(-nu (pi/H)^2 t): run ~12 decay times
@@ -335,6 +337,10 @@ def _poiseuille(out: Path, size: str, arch: str):
 
 
 # ---------------------------------------------------------------------- Laplace drop
+#: per size: drop radius (cells), box (cells), steps, viscosity (m^2/s). The small (CI)
+#: drop is ten times more viscous, so that it settles in a quarter of the steps; the
+#: Laplace jump does not depend on viscosity, the spurious currents do (they are lower).
+LAPLACE_SIZES = {"small": (8, 24, 1000, 1e-4), "full": (12, 34, 9000, 1e-5)}
 def _sphere_fill(shape: tuple, centre_cells: np.ndarray, radius_cells: float,
                  samples: int = 4) -> np.ndarray:
     """(nx, ny, nz) share of each cell inside a sphere (``samples``^3 points per cell)."""
@@ -353,17 +359,17 @@ def _laplace(out: Path, size: str, arch: str):
     """A drop of water's surface tension at rest, no gravity, in a closed box.
 
     The drop starts at the atmospheric density and breathes acoustically before it
-    settles (viscosity 1e-5 m^2/s, ten times water's, so that it settles in a few
-    thousand steps; the Laplace pressure does not depend on viscosity). The pressure jump
-    is the mean over the second half of the run of the inside density (fluid cells within
-    R / 2 of the centre) minus the gas's, converted to pascals; R is the drop's equivalent
-    radius from its liquid volume at the end.
+    settles (viscosity ten times water's or more, :data:`LAPLACE_SIZES`, so that it
+    settles in a few thousand steps; the Laplace pressure does not depend on viscosity).
+    The pressure jump is the mean over the second half of the run of the inside density
+    (fluid cells within R / 2 of the centre) minus the gas's, converted to pascals; R is
+    the drop's equivalent radius from its liquid volume at the end.
     """
     from pourgen.units import Units
 
-    radius_cells, n, steps = (8, 24, 4000) if size == "small" else (12, 34, 9000)
+    radius_cells, n, steps, nu = LAPLACE_SIZES[size]
     radius_m = 1e-3
-    sigma, nu = 0.072, 1e-5
+    sigma = 0.072
     dx = radius_m / radius_cells
     units = Units.from_resolution((n * dx,) * 3, n, max_speed_m_s=1.0, viscosity_m2_s=nu,
                                   gravity_m_s2=0.0, free_fall_height_m=0.0,
@@ -424,17 +430,22 @@ def _laplace(out: Path, size: str, arch: str):
 
 
 # ---------------------------------------------------------------------- capillary wave
+#: per size: cells per wavelength, the speed given the lattice speed 0.1 (m/s; sets the
+#: step), periods run. The wave itself moves at under 3 cm/s; the small (CI) size takes
+#: steps twice as long (0.68 of the capillary limit at its 0.16 mm cells) over fewer periods.
+CAPILLARY_SIZES = {"small": (64, 0.25, 2.25), "full": (128, 0.5, 3.25)}
 def _capillary_wave(out: Path, size: str, arch: str):
     """A standing wave of wavelength 1 cm (capillary and gravity terms about 3 : 1) on
     water half a wavelength deep, periodic along x and y, released from rest with an
     amplitude of 2 % of the wavelength (k a = 0.13, 1.3 cells: finer amplitudes are not
     resolved by the fill of one layer of interface cells). The surface height per
     column (its total fill) is projected onto cos(k x); the period is the mean spacing of
-    that amplitude's zero crossings, times two, over about three periods.
+    that amplitude's zero crossings, times two, over two to three periods
+    (:data:`CAPILLARY_SIZES`).
     """
     from pourgen.units import Units
 
-    cells = 64 if size == "small" else 128
+    cells, speed_scale, periods = CAPILLARY_SIZES[size]
     wavelength, g, sigma, nu, rho = 0.01, 9.81, 0.072, 1e-6, 998.0
     depth, amp = wavelength / 2, 0.02 * wavelength
     k = 2 * math.pi / wavelength
@@ -443,7 +454,7 @@ def _capillary_wave(out: Path, size: str, arch: str):
     period_theory = 2 * math.pi / omega
     dx = wavelength / cells
     height = depth + wavelength / 4
-    units = Units.from_resolution((wavelength, 2 * dx, height), cells, max_speed_m_s=0.5,
+    units = Units.from_resolution((wavelength, 2 * dx, height), cells, max_speed_m_s=speed_scale,
                                   viscosity_m2_s=nu, gravity_m_s2=g, free_fall_height_m=0.0,
                                   surface_tension_n_m=sigma, density_kg_m3=rho)
     s = _solver(units, arch, periodic=(True, True, False))
@@ -454,8 +465,8 @@ def _capillary_wave(out: Path, size: str, arch: str):
     fill = np.clip((surface[:, None] - z_lo[None, :]) / dx, 0.0, 1.0)  # (nx, nz)
     s.add_liquid_fill(np.broadcast_to(fill[:, None, :], units.shape))
     m0 = s.total_mass()
-    duration = 3.25 * period_theory
-    samples = 160
+    duration = periods * period_theory
+    samples = int(round(periods * 160 / 3.25))
     per = max(1, units.steps_for(duration) // samples)
     mode = np.cos(k * x)
     rows = []

@@ -57,9 +57,15 @@ def test_sloshing_period_and_mass(tmp_path):
     assert len(_rows(tmp_path / "sloshing.csv")) == 121
 
 
-@pytest.mark.slow
-def test_still_water_case_writes_its_figures(tmp_path):
+def test_still_water_with_surface_tension_stays_still(tmp_path):
+    """A half-full tank at rest with water's surface tension (the contact line along four
+    walls and four vertical edges) stays under 1 cm/s for 0.5 s. With the earlier wall
+    treatment the tank's edges read as concave corners and pulled the water up them:
+    2.35 cm/s after 0.2 s; with the walls as mirrors it moves as without surface tension
+    (2.3 mm/s)."""
     fig = validate.run_case("still-water", tmp_path, size="small", arch="cpu")
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    assert meta["units"]["surface_tension_n_m"] == pytest.approx(0.072)
     assert fig["max_speed_m_s"] < 0.01
     assert fig["max_abs_mass_drift"] < 1e-6
     assert (tmp_path / "still_water.png").exists()
@@ -69,7 +75,7 @@ def test_still_water_case_writes_its_figures(tmp_path):
 
 def test_laplace_pressure_of_a_drop(tmp_path):
     """A drop of 8 cells radius at rest, no gravity: the jump inside minus outside within
-    10 % of 2 sigma / R (measured +0.6 %), spurious currents (measured 7.9 mm/s) small
+    10 % of 2 sigma / R (measured +0.13 %), spurious currents (measured 1.6 mm/s) small
     against the capillary speed sqrt(sigma / (rho R)) = 0.27 m/s, mass to float32 rounding."""
     fig = validate.run_case("laplace", tmp_path, size="small", arch="cpu")
     meta = json.loads((tmp_path / "meta.json").read_text())
@@ -87,17 +93,16 @@ def test_laplace_pressure_of_a_drop(tmp_path):
     assert (tmp_path / "laplace.png").stat().st_size > 10_000
 
 
-@pytest.mark.slow
 def test_capillary_wave_frequency(tmp_path):
-    """A standing capillary-gravity wave (lambda = 64 cells): its frequency within 10 % of
-    omega^2 = (g k + sigma k^3 / rho) tanh(k h) (measured -3.3 %), and far from the
-    gravity-only frequency (half of it): surface tension sets it."""
+    """A standing capillary-gravity wave (lambda = 64 cells, 2.25 periods): its frequency
+    within 10 % of omega^2 = (g k + sigma k^3 / rho) tanh(k h) (measured -3.6 %), and far
+    from the gravity-only frequency (half of it): surface tension sets it."""
     fig = validate.run_case("capillary-wave", tmp_path, size="small", arch="cpu")
     assert abs(fig["omega_rel_error"]) < 0.10
     assert fig["omega_gravity_only_rad_s"] < 0.6 * fig["omega_theory_rad_s"]
     assert fig["max_abs_mass_drift"] < 1e-5
     assert fig["damping_1_s"] > 0
-    assert len(_rows(tmp_path / "capillary_wave.csv")) == 161
+    assert len(_rows(tmp_path / "capillary_wave.csv")) == 112
 
 
 def test_unknown_case_lists_the_cases(tmp_path):
