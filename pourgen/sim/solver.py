@@ -99,7 +99,12 @@ def ensure_taichi(arch: str = "auto") -> str:
               "auto": [ti.cuda, ti.vulkan, ti.cpu]}[arch]
     for a in wanted:
         try:
-            ti.init(arch=a, default_fp=ti.f32, offline_cache=True,
+            # Field shapes are compile-time constants, so every new grid shape builds every
+            # kernel anew. On the CPU, Taichi's own IR optimisation of the unrolled
+            # 19-direction kernels is most of that build (about 230 s of CPU for a new shape
+            # here, 16 s without it) and LLVM's optimiser leaves the step as fast without it
+            # (bench/bench_frontend.py); GPUs keep Taichi's default.
+            ti.init(arch=a, default_fp=ti.f32, offline_cache=True, advanced_optimization=a != ti.cpu,
                     offline_cache_file_path=str(cache), log_level=ti.WARN)
         except Exception:  # noqa: BLE001 - taichi raises assorted errors per backend
             continue
