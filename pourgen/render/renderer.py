@@ -269,8 +269,12 @@ class Renderer:
         are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
         components = 4 if key == "overlay" else 3
         image = np.ascontiguousarray(np.asarray(image)[..., :components], dtype=np.uint8)
-        if components == 3:  # four bytes per texel sample faster in llvmpipe than three
+        # Albedo textures are sRGB (decoded to linear by the sampler), four bytes a texel
+        # (which llvmpipe samples faster than three); a video frame, new every frame, is
+        # shown as it is.
+        if key != "backdrop" and components == 3:
             image = np.concatenate([image, np.full_like(image[..., :1], 255)], axis=-1)
+            components = 4
         h, w = image.shape[:2]
         if key == "table" and key in self._mipmapped and np.array_equal(self._mipmapped[key], image):
             return  # mip-map generation is slow on llvmpipe: keep the one already built
@@ -278,9 +282,8 @@ class Renderer:
         if tex is None or tex.size != (w, h):
             if tex is not None:
                 tex.release()
-            # Albedo textures are sRGB (decoded to linear by the sampler); a video frame is shown as it is.
             srgb = GL_SRGB8_ALPHA8 if key != "backdrop" else None
-            tex = self.ctx.texture((w, h), 4, alignment=1, internal_format=srgb)
+            tex = self.ctx.texture((w, h), components, alignment=1, internal_format=srgb)
             tex.repeat_x = tex.repeat_y = key not in ("backdrop", "overlay")
             self.textures[key] = tex
         tex.write(image.tobytes())
