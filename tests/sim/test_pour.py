@@ -71,13 +71,21 @@ def test_record_layout_matches_the_contract(tmp_path):
 
 
 @pytest.mark.slow
-def test_every_variant_runs_without_breaking_the_solver(tmp_path):
-    """All 81 variants, two frames each on the tiny grid: no blow-up, liquid conserved.
+def test_every_container_and_fill_runs_without_breaking_the_solver(tmp_path):
+    """Every pourer x target x fill (27 variants), two frames each on the tiny grid: no
+    blow-up, liquid conserved. Two frames are the first 67 ms of a pour, where the three
+    trajectories have barely begun to differ, so each combination runs one of them, the
+    three in turn (each trajectory 9 times); the full pours are the slow tests below.
 
-    They share one grid shape (the largest domain), so the solver compiles once.
+    They share one grid shape (the largest domain of all 81), so the solver compiles once.
     """
     shape = np.max([build_scene(v, TINY.dx_m).shape for v in VARIANTS], axis=0)
-    for v in VARIANTS:
+    combos = sorted({(v.pourer, v.target, v.fill) for v in VARIANTS})
+    trajectories = sorted({v.trajectory for v in VARIANTS})
+    chosen = [v for v in VARIANTS
+              if v.trajectory == trajectories[combos.index((v.pourer, v.target, v.fill)) % 3]]
+    assert len(chosen) == 27 and {v.trajectory for v in chosen} == set(trajectories)
+    for v in chosen:
         path = sim(v.id, tmp_path, duration_s=2 / 30, min_cells=tuple(int(n) for n in shape))
         meta = json.loads((path / "meta.json").read_text())
         assert meta["frames"] == 2 and meta["resolution"] == shape.tolist()
