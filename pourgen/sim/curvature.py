@@ -8,10 +8,11 @@ the higher pressure), see :func:`pourgen.sim.kernels.gas_density`.
 
 The curvature is kappa = div n of the unit normal n pointing out of the liquid, by finite
 differences of a smoothed fill (Bogner, Ruede & Harting, Phys. Rev. E 93, 043302, 2016,
-their "finite-difference" method), in three passes per step (:func:`interface_curvature`):
+their "finite-difference" method), in four passes per step (:func:`interface_curvature`):
 
-* :func:`smooth_fill`: S phi, the binomial smoothing (1, 2, 1)^3 / 64 of the fill, at cells
-  within one cell (26-neighbourhood) of an interface cell (elsewhere S phi = phi).
+* :func:`mark_near`: the cells within one cell (26-neighbourhood) of an interface cell.
+* :func:`smooth_fill`: S phi, the binomial smoothing (1, 2, 1)^3 / 64 of the fill, there
+  (elsewhere S phi = phi).
 * :func:`normals`: at the same cells, n = -grad(S phi) / |grad(S phi)| by the isotropic
   27-point (Sobel) difference; the two together are the 5 x 5 x 5 stencil [-1, -2, 0, 2, 1]
   / 8 across and (1, 4, 6, 4, 1) / 16 along each axis, computed as two 27-point passes
@@ -61,10 +62,6 @@ from pourgen.sim import lattice as L
 KAPPA_MAX = 2.0
 #: below this |grad phi| (1/cell) a cell has no meaningful normal (uniform fill around it).
 GRAD_MIN = 1e-6
-
-# the 26 neighbours
-_OFFSETS = tuple((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
-                 if (a, b, c) != (0, 0, 0))
 
 F32 = U8 = V3 = ti.template()
 
@@ -122,13 +119,43 @@ def _stand_in(flag: ti.template(), i, j, k, o, n, periodic: ti.template()):
 
 
 @ti.func
-def _near_interface(i, j, k, n, flag: ti.template(), periodic: ti.template()):
-    """Is the cell or one of its 26 neighbours an interface cell?"""
-    near = (flag[i, j, k] & L.INTERFACE) != 0
-    for o in ti.static(_OFFSETS):
-        if flag[_index(i, j, k, ti.Vector(o), n, periodic)] & L.INTERFACE:
-            near = True
-    return near
+def _interior(a, n, periodic: ti.template()):
+    """Is padded index a (from :func:`_at`) an interior cell (not the padding)?"""
+    inside = True
+    if ti.static(not periodic):
+        inside = a >= 1 and a <= n
+    return inside
+
+
+@ti.func
+def _mark_plane_cell(i, j, k, n, flag: ti.template(), near: ti.template(),
+                     periodic: ti.template()):
+    # an interface cell among the 9 of the (x, y) square around the cell
+    m = 0.0
+    for dx, dy in ti.static(ti.ndrange((-1, 2), (-1, 2))):
+        a, b = _at(i, dx, n[0], periodic[0]), _at(j, dy, n[1], periodic[1])
+        if flag[a, b, k] & L.INTERFACE:
+            m = 1.0
+    near[i, j, k][0] = m
+
+
+@ti.func
+def _mark_column_cell(i, j, k, n, near: ti.template(), periodic: ti.template()):
+    # ... among the three squares of the cube around the cell
+    m = 0.0
+    for dz in ti.static(range(-1, 2)):
+        c = _at(k, dz, n[2], periodic[2])
+        if _interior(c, n[2], periodic[2]) and near[i, j, c][0] > 0.5:
+            m = 1.0
+    near[i, j, k][1] = m
+    return m > 0.5
+
+
+@ti.func
+def _is_near(i, j, k, near: ti.template()):
+    """Is an interface cell within one cell (26-neighbourhood or itself)? (After
+    :func:`smooth_fill`.)"""
+    return near[i, j, k][1] > 0.5
 
 
 @ti.func
@@ -140,12 +167,13 @@ def _weight(dx, dy, dz):
 
 
 @ti.func
-def _smooth_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), smooth: ti.template(),
-                 periodic: ti.template()):
+def _smooth_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), near: ti.template(),
+                 smooth: ti.template(), periodic: ti.template()):
+    is_near = _mark_column_cell(i, j, k, n, near, periodic)
     if (flag[i, j, k] & L.SOLID) == 0:
         v = phi[i, j, k]
         # away from the interface the neighbourhood is all liquid or all gas: S phi = phi
-        if _near_interface(i, j, k, n, flag, periodic):
+        if is_near:
             acc = 0.0
             # loops, not unrolled: 27 cells with stand-in searches compile to much code
             for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
@@ -158,7 +186,8 @@ def _smooth_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), smooth: ti
 @ti.func
 def _normal_cell(i, j, k, n, flag: ti.template(), smooth: ti.template(), normal: ti.template(),
                  periodic: ti.template()):
-    if (flag[i, j, k] & L.SOLID) == 0 and _near_interface(i, j, k, n, flag, periodic):
+    # normal holds the near-interface marks until written here (this cell's only)
+    if (flag[i, j, k] & L.SOLID) == 0 and _is_near(i, j, k, normal):
         g = ti.Vector([0.0, 0.0, 0.0])
         for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
             o = ti.Vector([dx, dy, dz])
@@ -184,30 +213,52 @@ def _curvature_cell(i, j, k, n, flag: ti.template(), normal: ti.template(),
 
 
 @ti.kernel
-def smooth_fill(flag: U8, phi: F32, smooth: F32, periodic: ti.template(), loop3d: ti.template()):
-    """S phi, the fill smoothed by (1, 2, 1)^3 / 64, at every non-solid cell.
+def mark_near(flag: U8, near: V3, periodic: ti.template(), loop3d: ti.template()):
+    """The first half of marking the cells within one cell (26-neighbourhood or itself) of
+    an interface cell, separably (9 + 3 reads per cell instead of 27): near[..][0] = 1
+    where an interface cell lies in the cell's (x, y) square of 9, else 0, at every
+    interior cell; :func:`smooth_fill` completes the marks along z.
 
-    flag: (X, Y, Z) u8 padded cell flags; phi: (X, Y, Z) float32 fill; smooth: (X, Y, Z)
-    float32, written at non-solid cells (phi itself where no interface cell is within one
-    cell, where smoothing would not change it).
+    flag: (X, Y, Z) u8 padded cell flags; near: (X, Y, Z) x 3 float32 (the normal field,
+    which :func:`normals` then overwrites where it is marked).
     """
     n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _smooth_cell(i, j, k, n, flag, phi, smooth, periodic)
+            _mark_plane_cell(i, j, k, n, flag, near, periodic)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
-                _smooth_cell(i, j, k, n, flag, phi, smooth, periodic)
+                _mark_plane_cell(i, j, k, n, flag, near, periodic)
+
+
+@ti.kernel
+def smooth_fill(flag: U8, phi: F32, near: V3, smooth: F32, periodic: ti.template(),
+                loop3d: ti.template()):
+    """S phi, the fill smoothed by (1, 2, 1)^3 / 64, at every non-solid cell.
+
+    flag: (X, Y, Z) u8 padded cell flags; phi: (X, Y, Z) float32 fill; near: after
+    :func:`mark_near`; its near[..][1] is set here at every interior cell, 1 within one
+    cell of an interface cell, else 0; smooth: (X, Y, Z) float32, written at non-solid
+    cells (phi itself where unmarked, where smoothing would not change it).
+    """
+    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            _smooth_cell(i, j, k, n, flag, phi, near, smooth, periodic)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                _smooth_cell(i, j, k, n, flag, phi, near, smooth, periodic)
 
 
 @ti.kernel
 def normals(flag: U8, smooth: F32, normal: V3, periodic: ti.template(), loop3d: ti.template()):
     """Unit normals (out of the liquid) of the smoothed fill near interface cells.
 
-    flag as in :func:`smooth_fill`; smooth: its output; normal: (X, Y, Z) x 3 float32,
-    written only within one cell of an interface cell (zero where the fill around is
-    uniform), read only there by :func:`curvatures`.
+    flag as in :func:`smooth_fill`; smooth: its output; normal: (X, Y, Z) x 3 float32
+    holding :func:`mark_near`'s marks, written at the marked cells (zero where the fill
+    around is uniform), the only cells :func:`curvatures` reads.
     """
     n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
     if ti.static(loop3d):
@@ -238,9 +289,11 @@ def curvatures(flag: U8, normal: V3, curv: F32, periodic: ti.template(),
 
 
 def interface_curvature(flag, phi, normal, curv, periodic: tuple, loop3d: bool) -> None:
-    """The three passes, in order: ``curv`` (X, Y, Z) float32 ends with kappa at interface
-    cells; elsewhere it holds the smoothed fill, its scratch use in between (no other
-    cell's curvature is read). Fields as in :func:`smooth_fill` and :func:`normals`."""
-    smooth_fill(flag, phi, curv, periodic, loop3d)
+    """The passes in order: ``curv`` (X, Y, Z) float32 ends with kappa at interface cells;
+    elsewhere it holds the smoothed fill, its scratch use in between (no other cell's
+    curvature is read), as ``normal`` holds the near-interface marks until the normals
+    replace them. Fields as in :func:`smooth_fill` and :func:`normals`."""
+    mark_near(flag, normal, periodic, loop3d)
+    smooth_fill(flag, phi, normal, curv, periodic, loop3d)
     normals(flag, curv, normal, periodic, loop3d)
     curvatures(flag, normal, curv, periodic, loop3d)
