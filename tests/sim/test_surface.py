@@ -146,8 +146,8 @@ def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
 
     preset = get_preset("test")
     scene = build_scene(get_variant("cup-bowl-f90-fast"), preset.dx_m)
-    # the solver setting this check was sized on: no surface tension (with it, frame 57's
-    # stream comes out 1.20x in flight, at the edge of the per-frame band)
+    # the solver setting this check was sized on: no surface tension (with it, every frame
+    # is within 0.92-1.19x, but frame 72's target at 1.19x sits on the per-frame band's edge)
     run = _Run(scene, preset, SimConfig(arch="cpu", preset="test", surface_tension_n_m=0.0))
     v0 = run.solver.liquid_volume_m3()
     sums = {name: [0.0, 0.0] for name in ("pourer", "target", "flight")}
