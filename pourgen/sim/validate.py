@@ -6,7 +6,8 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
   mass drift over time).
 * ``sloshing``: a closed tank released from a tilted (first-mode, cosine) surface; surface
   height at both end walls and mass over time; the first sloshing period against linear
-  theory, omega^2 = g k tanh(k h), k = pi / L.
+  theory, omega^2 = (g k + sigma k^3 / rho) tanh(k h), k = pi / L (surface tension
+  shortens it by 0.36 % here).
 * ``dam-break``: a water column of width a and height 2a on a dry floor against a wall,
   released at t = 0; the leading edge against Martin & Moyce (1952).
 * ``poiseuille``: body-force-driven channel flow between two walls (plain LBM) against
@@ -169,7 +170,8 @@ def _sloshing(out: Path, size: str, arch: str):
     s.add_liquid_mask(mask)
     m0 = s.total_mass()
     k = math.pi / length
-    omega = math.sqrt(g * k * math.tanh(k * depth))
+    capillary = units.surface_tension_n_m / units.density_kg_m3 * k**3
+    omega = math.sqrt((g * k + capillary) * math.tanh(k * depth))
     period_theory = 2 * math.pi / omega
     samples = 120
     per = max(1, units.steps_for(duration) // samples)
