@@ -18,9 +18,9 @@ def _rows(path):
 
 def test_dam_break_front_follows_martin_moyce(tmp_path):
     """At a = 12 cells the front stays within 10 % of Martin & Moyce on average and 15 %
-    at every tabulated point (measured: 4.5 % mean, 8.4 % max); the experiment's own
-    scatter between repeats is several per cent, and its gate release delays the early
-    points."""
+    at every tabulated point (measured with surface tension: 4.4 % mean, 7.7 % max); the
+    experiment's own scatter between repeats is several per cent, and its gate release
+    delays the early points."""
     fig = validate.run_case("dam-break", tmp_path, size="small", arch="cpu")
     rows = _rows(tmp_path / "front.csv")
     assert list(rows[0]) == ["t_s", "front_m"]
@@ -48,9 +48,8 @@ def test_poiseuille_profile_matches_analytic(tmp_path):
 
 @pytest.mark.slow
 def test_sloshing_period_and_mass(tmp_path):
-    """The first period within 10 % of linear theory (measured +7.6 % at 32 cells, +2.1 %
-    at 64: the coarse grid and the finite amplitude lengthen it), mass exact to float32
-    rounding."""
+    """The first period within 10 % of linear theory with surface tension (measured +1.7 %
+    at 32 cells, -0.2 % at 64), mass exact to float32 rounding."""
     fig = validate.run_case("sloshing", tmp_path, size="small", arch="cpu")
     assert abs(fig["period_rel_error"]) < 0.10
     assert fig["max_abs_mass_drift"] < 1e-5
