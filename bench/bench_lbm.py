@@ -16,12 +16,16 @@ read and write per cell kind (:data:`BYTES`), weighted by the share of each kind
 
 The machine may be shared with other work: every figure is the median of ``--rounds``
 rounds; each round measures every variant once, in turn and each in a process of its own,
-triads included, so a change in load hits all of them alike. ``--baseline DIR`` adds
-another checkout of pourgen (e.g. ``git worktree add ../base <commit>``) to every round
-and reports the ratios to it. Figures are merged into bench/results.json.
+triads included, so a change in load hits all of them alike. A baseline kernel runs in
+every round too and the ratios to it are reported: by default the solver of commit
+``f853cdf`` (:data:`BASELINE_COMMIT`, the kernel before the current one), taken from this
+checkout's git history (left out where git or the commit is missing), or ``--baseline
+DIR``, another checkout of pourgen (e.g. ``git worktree add ../base <commit>``);
+``--baseline-commit ''`` runs none. Figures are merged into bench/results.json.
 
 Usage: python bench/bench_lbm.py [--arch cpu|cuda|vulkan|auto] [--n 128] [--seconds 6]
        [--loop auto|columns|cells] [--rounds 3] [--baseline DIR --baseline-name TEXT]
+       [--baseline-commit COMMIT]
 """
 
 import argparse
@@ -40,6 +44,8 @@ sys.path.insert(0, str(HERE))
 from results_io import record, results_path_from_args  # noqa: E402
 
 TRIAD_ELEMENTS = 64 * 1024 * 1024  # 256 MB per float32 array
+#: the commit whose solver is the default baseline: main before the lean kernel of issue 12
+BASELINE_COMMIT = "f853cdf"
 _F = 19 * 4  # one cell's distributions, bytes
 #: bytes read + written per cell update, by step and cell kind. Stream-collide reads the
 #: cell's flag; a liquid cell reads its 19 distributions (its own rest value and 18 pulled
@@ -181,6 +187,22 @@ def c_triad(workdir: Path):
     return run
 
 
+def checkout_of_commit(repo: Path, commit: str, workdir: Path) -> Path | None:
+    """The ``pourgen`` package of ``commit`` in this repository's history, unpacked under
+    ``workdir``; None where git, the history or the commit is missing."""
+    git, tar = shutil.which("git"), shutil.which("tar")
+    if git is None or tar is None:
+        return None
+    archive = subprocess.run([git, "-C", str(repo), "archive", commit, "pourgen"],
+                             capture_output=True)
+    if archive.returncode:
+        return None
+    dest = workdir / f"pourgen-{commit}"
+    dest.mkdir()
+    subprocess.run([tar, "-x", "-C", str(dest)], input=archive.stdout, check=True)
+    return dest
+
+
 def run_child(src: Path, mode: str, args, soa=None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", mode, "--arch", args.arch,
            "--n", str(args.n), "--seconds", str(args.seconds), "--loop", args.loop]
@@ -210,8 +232,12 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median)")
     parser.add_argument("--baseline", type=Path, default=None,
                         help="another pourgen checkout, measured in the same rounds")
-    parser.add_argument("--baseline-name", default="baseline checkout",
-                        help="what the baseline is, for results.json (e.g. its commit)")
+    parser.add_argument("--baseline-name", default=None,
+                        help="what the --baseline checkout is, for results.json (e.g. its "
+                        "commit)")
+    parser.add_argument("--baseline-commit", default=BASELINE_COMMIT,
+                        help="without --baseline: the commit of this repository whose solver "
+                        "is the baseline ('' for none)")
     parser.add_argument("--child", choices=["triad", "lbm"], default=None,
                         help=argparse.SUPPRESS)
     parser.add_argument("--soa", type=int, default=None, help=argparse.SUPPRESS)
@@ -222,14 +248,24 @@ def main() -> None:
 
     repo = HERE.parent
     variants = {"cell-major": (repo, False), "direction-major": (repo, True)}
-    if args.baseline is not None:
-        if not (args.baseline / "pourgen" / "sim" / "kernels.py").is_file():
-            print(f"pourgen: error: {args.baseline} is not a pourgen checkout", file=sys.stderr)
-            sys.exit(2)
-        variants["baseline"] = (args.baseline.resolve(), None)
-    figures = {name: [] for name in variants}
-    triads = {"taichi": [], "c": []}
     with tempfile.TemporaryDirectory() as tmp:
+        if args.baseline is not None:
+            if not (args.baseline / "pourgen" / "sim" / "kernels.py").is_file():
+                print(f"pourgen: error: {args.baseline} is not a pourgen checkout",
+                      file=sys.stderr)
+                sys.exit(2)
+            variants["baseline"] = (args.baseline.resolve(), None)
+            baseline_name = args.baseline_name or "baseline checkout"
+        elif args.baseline_commit:
+            src = checkout_of_commit(repo, args.baseline_commit, Path(tmp))
+            if src is None:
+                print(f"no baseline: commit {args.baseline_commit} is not in this checkout's "
+                      "git history", flush=True)
+            else:
+                variants["baseline"] = (src, None)
+                baseline_name = args.baseline_name or f"the solver of commit {args.baseline_commit}"
+        figures = {name: [] for name in variants}
+        triads = {"taichi": [], "c": []}
         c_run = c_triad(Path(tmp))
         for r in range(args.rounds):
             t = run_child(repo, "triad", args)
@@ -309,16 +345,16 @@ def main() -> None:
     if "baseline" in variants:
         base_plain, base_fs = med("baseline", "plain"), med("baseline", "free_surface")
         out["lbm_plain_vs_baseline"] = (plain / base_plain, "ratio", (
-            f"{args.baseline_name}: its plain step measured in the same rounds ({base_plain:.1f} "
+            f"{baseline_name}: its plain step measured in the same rounds ({base_plain:.1f} "
             "MLUPS)"))
         out["lbm_free_surface_vs_baseline"] = (fs / base_fs, "ratio", (
-            f"{args.baseline_name}: its free-surface step, same rounds ({base_fs:.1f} MLUPS)"))
+            f"{baseline_name}: its free-surface step, same rounds ({base_fs:.1f} MLUPS)"))
         cpu_plain = med(best, "plain_cpu") / med("baseline", "plain_cpu")
         cpu_fs = med(best, "free_surface_cpu") / med("baseline", "free_surface_cpu")
         out["lbm_plain_vs_baseline_per_cpu_s"] = (cpu_plain, "ratio", (
-            f"{args.baseline_name}: cell updates per CPU-second of the plain step, same rounds"))
+            f"{baseline_name}: cell updates per CPU-second of the plain step, same rounds"))
         out["lbm_free_surface_vs_baseline_per_cpu_s"] = (cpu_fs, "ratio", (
-            f"{args.baseline_name}: cell updates per CPU-second of the free-surface step, "
+            f"{baseline_name}: cell updates per CPU-second of the free-surface step, "
             "same rounds"))
         print(f"against the baseline: plain {plain / base_plain:.2f} x ({cpu_plain:.2f} x per "
               f"CPU-second), free surface {fs / base_fs:.2f} x ({cpu_fs:.2f} x)")
