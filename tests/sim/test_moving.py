@@ -10,6 +10,10 @@ from pourgen.units import Units
 solver = pytest.importorskip("pourgen.sim.solver")
 trimesh = pytest.importorskip("trimesh")
 
+# Every free-surface scene here shares one grid (28 x 14 x 20 cells of 5 mm): taichi
+# compiles the kernels per field shape, and solvers of a shape used before in the process
+# reuse its fields and compiled kernels, so the file compiles the free-surface step once
+# per layout.
 DOMAIN = (0.14, 0.07, 0.1)  # m
 CELLS = 28  # 5 mm cells
 WALL = 0.0125  # 2.5 cells: stays watertight on the lattice when tilted
@@ -105,12 +109,13 @@ def test_carried_and_tilted_cup_keeps_its_liquid():
 
 
 def _paddle_scene(loop3d=None, soa=None):
-    units = Units.from_resolution((0.12, 0.03, 0.06), 24, max_speed_m_s=0.5)
+    """A paddle across the whole tank width, standing in water 3 cm deep."""
+    units = Units.from_resolution(DOMAIN, CELLS, max_speed_m_s=0.5)
     s = solver.FreeSurfaceLBM(units, arch="cpu", loop3d=loop3d, soa=soa)
-    paddle = trimesh.creation.box(extents=(0.0125, 0.03 + 0.02, 0.05))
+    paddle = trimesh.creation.box(extents=(0.0125, DOMAIN[1] + 0.02, 0.05))
     s.add_moving_obstacle("paddle", paddle, trimesh.transformations.translation_matrix(
-        (0.02, 0.015, 0.035)))
-    s.add_liquid_box((0, 0, 0), (0.12, 0.03, 0.03))
+        (0.02, DOMAIN[1] / 2, 0.035)))
+    s.add_liquid_box((0, 0, 0), (DOMAIN[0], DOMAIN[1], 0.03))
     return s
 
 
@@ -120,7 +125,7 @@ def _push(s, steps, speed=0.15):
         x = 0.02 + speed * s.time_s
         # velocities derived from the previous pose and the steps since
         s.set_obstacle_pose("paddle", trimesh.transformations.translation_matrix(
-            (x, 0.015, 0.035)))
+            (x, DOMAIN[1] / 2, 0.035)))
 
 
 def test_paddle_through_still_water_conserves_mass():
@@ -140,14 +145,19 @@ def test_paddle_through_still_water_conserves_mass():
 
 
 def test_moving_obstacle_resume_is_bit_identical():
+    """A run resumed from a checkpoint in a new solver ends bit-identical to the run that
+    went on (the new solver takes over the first one's fields and compiled kernels)."""
     a = _paddle_scene()
     _push(a, 40)
     saved = {k: np.copy(v) for k, v in a.state_dict().items()}
     _push(a, 30)
+    da = {k: np.copy(v) for k, v in a.state_dict().items()}
+    del a
     b = _paddle_scene()
     b.load_state_dict(saved)
     _push(b, 30)
-    da, db = a.state_dict(), b.state_dict()
+    db = b.state_dict()
+    assert not np.array_equal(da["flag"], saved["flag"]), "the surface moved"
     for key in da:
         assert np.array_equal(da[key], db[key]), key
 
@@ -160,10 +170,11 @@ def test_gpu_layout_and_cpu_layout_agree():
     rounding, and in every flag."""
     a, b = _paddle_scene(loop3d=False, soa=False), _paddle_scene(loop3d=True, soa=True)
     assert (a.loop3d, a.soa, b.loop3d, b.soa) == (False, False, True, True)
+    flag0 = a.state_dict()["flag"]
     _push(a, 60)
     _push(b, 60)
     da, db = a.state_dict(), b.state_dict()
-    assert not np.array_equal(da["flag"], _paddle_scene().state_dict()["flag"]), "the surface moved"
+    assert not np.array_equal(da["flag"], flag0), "the surface moved"
     assert np.array_equal(da["flag"], db["flag"]) and np.array_equal(da["obst"], db["obst"])
     for key in ("f", "mass", "rho", "phi"):
         np.testing.assert_allclose(db[key], da[key], rtol=0, atol=2e-5, err_msg=key)
@@ -209,18 +220,20 @@ def test_pouring_out_stays_stable_and_conserves_mass():
     could never move on the lattice) turn into hidden gas-cell mass, cells running away
     under gravity are capped at lattice speed 0.25, so nothing blows up, and the total
     mass stays within 1e-5 relative (float32 rounding)."""
-    domain = (0.16, 0.07, 0.12)
-    units = Units.from_resolution(domain, 32, max_speed_m_s=1.0)
+    units = Units.from_resolution(DOMAIN, CELLS, max_speed_m_s=1.0)
     s = solver.FreeSurfaceLBM(units, arch="cpu")
-    rim = np.array([0.06 + INNER[0] / 2 + WALL, domain[1] / 2, 0.06 + INNER[2]])
-    base = trimesh.transformations.translation_matrix((0.06, domain[1] / 2, 0.06))
+    # cavity centre and inner floor at 4 cm: the rim's top is 2.5 cm under the grid's top
+    # and 7.25 cm from the wall the liquid pours towards
+    centre, floor = 0.04, 0.04
+    rim = np.array([centre + INNER[0] / 2 + WALL, DOMAIN[1] / 2, floor + INNER[2]])
+    base = trimesh.transformations.translation_matrix((centre, DOMAIN[1] / 2, floor))
 
     def pose(theta):
         return trimesh.transformations.rotation_matrix(theta, (0, 1, 0), point=rim) @ base
 
     s.add_moving_obstacle("cup", _cup(), pose(0.0))
     z = (np.arange(s.shape[2]) + 0.5) * units.dx_m
-    s.add_liquid_mask(_cavity_mask(s, pose(0.0)) & (z < 0.06 + 0.6 * INNER[2])[None, None, :])
+    s.add_liquid_mask(_cavity_mask(s, pose(0.0)) & (z < floor + 0.6 * INNER[2])[None, None, :])
     m0 = s.total_mass()
     rate = math.radians(90) / 0.6
     for _ in range(units.steps_for(0.9)):
