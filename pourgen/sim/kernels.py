@@ -155,22 +155,51 @@ def gas_density(i, j, k, curv: ti.template(), sigma, tension: ti.template()):
 
 
 @ti.func
-def eddy_tau(fin, rho, u, fz, tau0, les_c):
+def pair_sums(fin):
+    """Sums and differences of the reverse pairs of a (19,) distribution vector:
+    P[q] = fin[q] + fin[opp q], D[q] = fin[q] - fin[opp q] at odd q (0 at even q).
+
+    The density, momentum, second moments (even in c: from P) and the TRT collision all
+    work on these, so each pair is added once per cell."""
+    P = ti.Vector.zero(ti.f32, 19)
+    D = ti.Vector.zero(ti.f32, 19)
+    for q in ti.static(range(1, 19, 2)):
+        P[q] = fin[q] + fin[_OPP[q]]
+        D[q] = fin[q] - fin[_OPP[q]]
+    return P, D
+
+
+@ti.func
+def pair_moments(f0, P, D):
+    """Density and momentum from the rest value ``f0`` and the pair sums (:func:`pair_sums`)."""
+    rho = f0
+    jx = 0.0
+    jy = 0.0
+    jz = 0.0
+    for q in ti.static(range(1, 19, 2)):
+        rho += P[q]
+        if ti.static(_C[q][0] != 0):
+            jx += float(_C[q][0]) * D[q]
+        if ti.static(_C[q][1] != 0):
+            jy += float(_C[q][1]) * D[q]
+        if ti.static(_C[q][2] != 0):
+            jz += float(_C[q][2]) * D[q]
+    return rho, ti.Vector([jx, jy, jz])
+
+
+@ti.func
+def eddy_tau(P, rho, inv_rho, u, fz, tau0, les_c):
     """Relaxation time with the Smagorinsky eddy viscosity (Hou et al. 1996):
     tau = (tau0 + sqrt(tau0^2 + 18 C_s^2 sqrt(2 Pi:Pi) / rho)) / 2, ``les_c`` = 18 C_s^2.
 
-    Pi is the non-equilibrium momentum flux of the pre-collision distributions ``fin``
-    (19,) with the Guo force correction: under a force density F (here (0, 0, fz)) the
-    second moment sum_q c c fin - rho/3 I - rho u u carries -(F u + u F) / 2 besides the
-    strain rate (Krueger et al. 2017, eq. 6.29), which a uniformly accelerating liquid
-    (no strain at all) would otherwise turn into eddy viscosity. The moment form needs
-    no equilibrium: sum_q c c feq = rho/3 I + rho u u exactly on D3Q19.
+    Pi is the non-equilibrium momentum flux of the pre-collision distributions, from their
+    pair sums ``P`` (:func:`pair_sums`; second moments are even in c), with the Guo force
+    correction: under a force density F (here (0, 0, fz)) the second moment
+    sum_q c c fin - rho/3 I - rho u u carries -(F u + u F) / 2 besides the strain rate
+    (Krueger et al. 2017, eq. 6.29), which a uniformly accelerating liquid (no strain at
+    all) would otherwise turn into eddy viscosity. The moment form needs no equilibrium:
+    sum_q c c feq = rho/3 I + rho u u exactly on D3Q19. ``inv_rho`` = 1 / rho.
     """
-    # second moments from the sums of reverse pairs (the moments are even in c), the same
-    # sums the collision relaxes
-    pair = ti.Vector.zero(ti.f32, 19)
-    for q in ti.static(range(1, 19, 2)):
-        pair[q] = fin[q] + fin[_OPP[q]]
     sxx = 0.0
     syy = 0.0
     szz = 0.0
@@ -180,53 +209,55 @@ def eddy_tau(fin, rho, u, fz, tau0, les_c):
     for q in ti.static(range(1, 19, 2)):
         cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
         if ti.static(cx != 0):
-            sxx += pair[q]
+            sxx += P[q]
         if ti.static(cy != 0):
-            syy += pair[q]
+            syy += P[q]
         if ti.static(cz != 0):
-            szz += pair[q]
+            szz += P[q]
         if ti.static(cx * cy != 0):
-            sxy += float(cx * cy) * pair[q]
+            sxy += float(cx * cy) * P[q]
         if ti.static(cx * cz != 0):
-            sxz += float(cx * cz) * pair[q]
+            sxz += float(cx * cz) * P[q]
         if ti.static(cy * cz != 0):
-            syz += float(cy * cz) * pair[q]
+            syz += float(cy * cz) * P[q]
     r3 = rho * (1.0 / 3.0)
-    pxx = sxx - r3 - rho * u[0] * u[0]
-    pyy = syy - r3 - rho * u[1] * u[1]
-    pzz = szz - r3 - rho * u[2] * u[2] + fz * u[2]
-    pxy = sxy - rho * u[0] * u[1]
-    pxz = sxz - rho * u[0] * u[2] + 0.5 * fz * u[0]
-    pyz = syz - rho * u[1] * u[2] + 0.5 * fz * u[1]
+    ru = rho * u
+    pxx = sxx - r3 - ru[0] * u[0]
+    pyy = syy - r3 - ru[1] * u[1]
+    pzz = szz - r3 - ru[2] * u[2] + fz * u[2]
+    pxy = sxy - ru[0] * u[1]
+    pxz = sxz - ru[0] * u[2] + 0.5 * fz * u[0]
+    pyz = syz - ru[1] * u[2] + 0.5 * fz * u[1]
     qn = ti.sqrt(2.0 * (pxx * pxx + pyy * pyy + pzz * pzz
                         + 2.0 * (pxy * pxy + pxz * pxz + pyz * pyz)))
-    return 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn / rho))
+    return 0.5 * (tau0 + ti.sqrt(tau0 * tau0 + les_c * qn * inv_rho))
 
 
 @ti.func
-def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
+def collide(f0, P, D, rho, inv_rho, u, tau0, les_c, g, les: ti.template()):
     """TRT collision (magic parameter 1/4, which stabilises tau -> 1/2 and puts
     bounce-back walls halfway for Poiseuille flow to second order), Smagorinsky eddy
-    viscosity (:func:`eddy_tau`), Guo gravity; returns the (19,) post-collision values.
+    viscosity (:func:`eddy_tau`), Guo gravity; returns the (19,) post-collision values of
+    the pre-collision rest value ``f0`` and pair sums ``P``, ``D`` (:func:`pair_sums`).
 
-    Written per reverse pair (q, opp q): the symmetric and antisymmetric parts of the
-    equilibrium, w rho (1 - 1.5 u.u + 4.5 (c.u)^2) and w rho 3 c.u, and of Guo's source
-    for F = (0, 0, -rho g), w (9 (c.u)(c.F) - 3 u.F) and w 3 c.F, with the terms of the
-    zero velocity components left out at compile time.
+    Per reverse pair (q, opp q), with the symmetric and antisymmetric parts of the
+    equilibrium, Es = w rho (1 - 1.5 u.u + 4.5 (c.u)^2) and Ea = w rho 3 c.u, and of Guo's
+    source for F = (0, 0, -rho g), s+ = w (9 (c.u)(c.F) - 3 u.F) and s- = w 3 c.F (terms of
+    zero velocity components left out at compile time), the new halves are
+    P/2 + w_p (Es - P/2) + (1 - w_p/2) s+ and D/2 + w_m (Ea - D/2) + (w_p/2) s-, w_m = 2 - w_p
+    (magic parameter (1/w_p - 1/2)(1/w_m - 1/2) = 1/4). Both are written as A + w_p B: only
+    the last multiply-add waits for the eddy viscosity's square roots and division, the
+    rest of the collision runs beside them.
     """
     fz = -rho * g
-    tau = tau0
-    if ti.static(les):
-        tau = eddy_tau(fin, rho, u, fz, tau0, les_c)
-    w_p = 1.0 / tau
-    # magic parameter (1/w_p - 1/2)(1/w_m - 1/2) = 1/4  <=>  w_m = 2 - w_p
-    w_m = 2.0 - w_p
-    a_p = 1.0 - 0.5 * w_p
-    a_m = 1.0 - 0.5 * w_m
     base = 1.0 - 1.5 * u.dot(u)
     uf3 = 3.0 * u[2] * fz
+    w_p = 1.0 / tau0
+    if ti.static(les):
+        w_p = 1.0 / eddy_tau(P, rho, inv_rho, u, fz, tau0, les_c)
     out = ti.Vector.zero(ti.f32, 19)
-    out[0] = fin[0] + w_p * (_W[0] * rho * base - fin[0]) - a_p * _W[0] * uf3
+    s0 = -_W[0] * uf3
+    out[0] = (f0 + s0) + w_p * (_W[0] * rho * base - f0 - 0.5 * s0)
     for q in ti.static(range(1, 19, 2)):
         p = ti.static(_OPP[q])
         cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
@@ -243,10 +274,14 @@ def collide(fin, rho, u, tau0, les_c, g, les: ti.template()):
         if ti.static(cz != 0):
             s_plus += _W[q] * 9.0 * cz * cu * fz
             s_minus = _W[q] * 3.0 * cz * fz
-        sym = w_p * (wr * (base + 4.5 * cu * cu) - 0.5 * (fin[q] + fin[p])) + a_p * s_plus
-        anti = w_m * (wr * 3.0 * cu - 0.5 * (fin[q] - fin[p])) + a_m * s_minus
-        out[q] = fin[q] + sym + anti
-        out[p] = fin[p] + sym - anti
+        es = wr * (base + 4.5 * cu * cu)
+        ea = wr * 3.0 * cu
+        half_p = 0.5 * P[q]
+        half_d = 0.5 * D[q]
+        new_s = (half_p + s_plus) + w_p * (es - half_p - 0.5 * s_plus)
+        new_a = (2.0 * ea - half_d) + w_p * (half_d - ea + 0.5 * s_minus)
+        out[q] = new_s + new_a
+        out[p] = new_s - new_a
     return out
 
 
@@ -335,8 +370,10 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                     p = ti.static(_OPP[q])
                     if gas_mask & ti.static(1 << q):
                         fin[q] = fa[p] + fa[q] - fo[p]
-        rho, jm = moments(fin)
-        u = jm * (1.0 / rho) + ti.Vector([0.0, 0.0, -0.5 * g])
+        P, D = pair_sums(fin)
+        rho, jm = pair_moments(fin[0], P, D)
+        inv_rho = 1.0 / rho
+        u = jm * inv_rho + ti.Vector([0.0, 0.0, -0.5 * g])
         if not (rho > RHO_MIN and rho < RHO_MAX):
             ti.atomic_min(bad[0], step)
         uu = u.dot(u)
@@ -346,7 +383,8 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
             u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
             fin += feq(rho, u_cap) - feq(rho, u)
             u = u_cap
-        fdst[i, j, k] = collide(fin, rho, u, tau0, les_c, g, les)
+            P, D = pair_sums(fin)
+        fdst[i, j, k] = collide(fin[0], P, D, rho, inv_rho, u, tau0, les_c, g, les)
         if ti.static(free_surface):
             # the surface passes need the density; the plain step leaves it to
             # store_density when it is read

@@ -173,9 +173,11 @@ def _eddy_tau(f: ti.types.ndarray(dtype=ti.f32, ndim=4), g: ti.f32, tau0: ti.f32
         fin = ti.Vector.zero(ti.f32, 19)
         for q in ti.static(range(19)):
             fin[q] = f[i + 1, j + 1, k + 1, q]
-        rho, jm = K.moments(fin)
+        P, D = K.pair_sums(fin)
+        rho, jm = K.pair_moments(fin[0], P, D)
         u = jm / rho + ti.Vector([0.0, 0.0, -0.5 * g])
-        out[i, j, k] = K.eddy_tau(fin, rho, u, -force_correction * rho * g, tau0, les_c)
+        out[i, j, k] = K.eddy_tau(P, rho, 1.0 / rho, u, -force_correction * rho * g, tau0,
+                                  les_c)
 
 
 def test_eddy_viscosity_vanishes_in_uniform_acceleration():
