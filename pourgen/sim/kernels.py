@@ -234,51 +234,52 @@ def eddy_tau(P, rho, inv_rho, u, fz, tau0, les_c):
 
 
 @ti.func
-def collide(f0, P, D, rho, inv_rho, u, tau0, les_c, g, les: ti.template()):
+def collide(f0, P, D, rho, inv_rho, J, u, tau0, les_c, g, les: ti.template()):
     """TRT collision (magic parameter 1/4, which stabilises tau -> 1/2 and puts
     bounce-back walls halfway for Poiseuille flow to second order), Smagorinsky eddy
     viscosity (:func:`eddy_tau`), Guo gravity; returns the (19,) post-collision values of
-    the pre-collision rest value ``f0`` and pair sums ``P``, ``D`` (:func:`pair_sums`).
+    the pre-collision rest value ``f0`` and pair sums ``P``, ``D`` (:func:`pair_sums`),
+    with density ``rho`` (``inv_rho`` = 1 / rho), momentum ``J`` = rho u and velocity ``u``.
 
     Per reverse pair (q, opp q), with the symmetric and antisymmetric parts of the
-    equilibrium, Es = w rho (1 - 1.5 u.u + 4.5 (c.u)^2) and Ea = w rho 3 c.u, and of Guo's
-    source for F = (0, 0, -rho g), s+ = w (9 (c.u)(c.F) - 3 u.F) and s- = w 3 c.F (terms of
-    zero velocity components left out at compile time), the new halves are
-    P/2 + w_p (Es - P/2) + (1 - w_p/2) s+ and D/2 + w_m (Ea - D/2) + (w_p/2) s-, w_m = 2 - w_p
-    (magic parameter (1/w_p - 1/2)(1/w_m - 1/2) = 1/4). Both are written as A + w_p B: only
-    the last multiply-add waits for the eddy viscosity's square roots and division, the
-    rest of the collision runs beside them.
+    equilibrium, Es = w (rho + (4.5 (c.J)^2 - 1.5 J.J) / rho) and Ea = 3 w c.J, and of Guo's
+    source for F = (0, 0, -rho g), s+ = w (9 (c.u)(c.F) - 3 u.F) = 3 w g (J_z - 3 c_z c.J)
+    and s- = 3 w c.F = -3 w c_z rho g (terms of zero velocity components left out at
+    compile time), the new halves are P/2 + w_p (Es - P/2) + (1 - w_p/2) s+ and
+    D/2 + w_m (Ea - D/2) + (w_p/2) s-, w_m = 2 - w_p (magic parameter
+    (1/w_p - 1/2)(1/w_m - 1/2) = 1/4). Written in the momentum, only Es waits for the
+    division by rho; written as A + w_p B, only the last multiply-add waits for the eddy
+    viscosity's square roots and division, and the rest runs beside them.
     """
-    fz = -rho * g
-    base = 1.0 - 1.5 * u.dot(u)
-    uf3 = 3.0 * u[2] * fz
     w_p = 1.0 / tau0
     if ti.static(les):
-        w_p = 1.0 / eddy_tau(P, rho, inv_rho, u, fz, tau0, les_c)
+        w_p = 1.0 / eddy_tau(P, rho, inv_rho, u, -rho * g, tau0, les_c)
+    jj = J.dot(J)
+    gz3 = 3.0 * g * J[2]  # -3 u.F
     out = ti.Vector.zero(ti.f32, 19)
-    s0 = -_W[0] * uf3
-    out[0] = (f0 + s0) + w_p * (_W[0] * rho * base - f0 - 0.5 * s0)
+    s0 = _W[0] * gz3
+    out[0] = (f0 + s0) + w_p * ((_W[0] * rho - f0 - 0.5 * s0) - (1.5 * _W[0]) * jj * inv_rho)
     for q in ti.static(range(1, 19, 2)):
         p = ti.static(_OPP[q])
         cx, cy, cz = ti.static(_C[q][0], _C[q][1], _C[q][2])
-        cu = 0.0
+        w = ti.static(_W[q])
+        cj = 0.0
         if ti.static(cx != 0):
-            cu += cx * u[0]
+            cj += cx * J[0]
         if ti.static(cy != 0):
-            cu += cy * u[1]
+            cj += cy * J[1]
         if ti.static(cz != 0):
-            cu += cz * u[2]
-        wr = _W[q] * rho
-        s_plus = -_W[q] * uf3
+            cj += cz * J[2]
+        s_plus = w * gz3
         s_minus = 0.0
         if ti.static(cz != 0):
-            s_plus += _W[q] * 9.0 * cz * cu * fz
-            s_minus = _W[q] * 3.0 * cz * fz
-        es = wr * (base + 4.5 * cu * cu)
-        ea = wr * 3.0 * cu
+            s_plus -= (9.0 * w * cz) * g * cj
+            s_minus = -(3.0 * w * cz) * g * rho
         half_p = 0.5 * P[q]
         half_d = 0.5 * D[q]
-        new_s = (half_p + s_plus) + w_p * (es - half_p - 0.5 * s_plus)
+        ea = (3.0 * w) * cj
+        new_s = (half_p + s_plus) + w_p * ((w * rho - half_p - 0.5 * s_plus)
+                                           + w * (4.5 * cj * cj - 1.5 * jj) * inv_rho)
         new_a = (2.0 * ea - half_d) + w_p * (half_d - ea + 0.5 * s_minus)
         out[q] = new_s + new_a
         out[p] = new_s - new_a
@@ -372,8 +373,9 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                         fin[q] = fa[p] + fa[q] - fo[p]
         P, D = pair_sums(fin)
         rho, jm = pair_moments(fin[0], P, D)
+        J = jm + ti.Vector([0.0, 0.0, -0.5 * g * rho])  # rho u: Guo's half force step
         inv_rho = 1.0 / rho
-        u = jm * inv_rho + ti.Vector([0.0, 0.0, -0.5 * g])
+        u = J * inv_rho
         if not (rho > RHO_MIN and rho < RHO_MAX):
             ti.atomic_min(bad[0], step)
         uu = u.dot(u)
@@ -383,8 +385,9 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
             u_cap = u * (SPEED_LIMIT / ti.sqrt(uu))
             fin += feq(rho, u_cap) - feq(rho, u)
             u = u_cap
+            J = rho * u_cap
             P, D = pair_sums(fin)
-        fdst[i, j, k] = collide(fin[0], P, D, rho, inv_rho, u, tau0, les_c, g, les)
+        fdst[i, j, k] = collide(fin[0], P, D, rho, inv_rho, J, u, tau0, les_c, g, les)
         if ti.static(free_surface):
             # the surface passes need the density; the plain step leaves it to
             # store_density when it is read
