@@ -15,8 +15,9 @@ the blow-up flag, is an atomic minimum (the first bad step), the same in any ord
 Each scalar array is a dense field of its own, so a pass over flags moves one byte per
 cell. The two distribution buffers are separate fields: stream_collide is compiled once
 per direction (fsrc, fdst), with constant addresses. How the 19 values of a cell are laid
-out is the solver's choice (:data:`pourgen.sim.solver.SOA_BY_ARCH`); the kernels index
-them the same way either way.
+out is the solver's choice (:data:`pourgen.sim.solver.SOA_BY_ARCH`,
+:data:`pourgen.sim.solver.CELL_ORDER`); the kernels index them the same way either way,
+one direction at a time (:func:`load19`, :func:`store19`).
 
 The per-step kernels take ``loop3d``: False runs a thread per (i, j) column walking k (the
 CPU's layout: few threads, each streaming along the contiguous axis), True a thread per
@@ -50,6 +51,27 @@ ROUNDING_EXCESS = 1e-6
 
 OBST_NONE = 0
 OBST_STATIC = 1  # static obstacles and the domain wall
+
+
+@ti.func
+def load19(f: ti.template(), i, j, k):
+    """The 19 values of cell (i, j, k), read one direction at a time.
+
+    Every access to the distributions goes through :func:`load19`, :func:`store19` or one
+    direction's scalar field: the solver may place the directions of a cell in any order
+    (:data:`pourgen.sim.solver.CELL_ORDER`), which taichi's whole-vector accesses and
+    ``to_numpy`` do not follow."""
+    v = ti.Vector.zero(ti.f32, 19)
+    for q in ti.static(range(19)):
+        v[q] = ti.static(f.get_scalar_field(q))[i, j, k]
+    return v
+
+
+@ti.func
+def store19(f: ti.template(), i, j, k, v):
+    """Write the 19 values ``v`` of cell (i, j, k), one direction at a time."""
+    for q in ti.static(range(19)):
+        ti.static(f.get_scalar_field(q))[i, j, k] = v[q]
 
 
 @ti.func
@@ -290,7 +312,7 @@ def collide(f0, P, D, rho, inv_rho, J, u, tau0, les_c, g, les: ti.template()):
 def init_equilibrium(f: F19, rho: F32):
     """Distributions at rest with the given density."""
     for i, j, k in f:
-        f[i, j, k] = feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0]))
+        store19(f, i, j, k, feq(rho[i, j, k], ti.Vector([0.0, 0.0, 0.0])))
 
 
 @ti.func
@@ -303,7 +325,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
     """One cell of :func:`stream_collide`."""
     fl = flag[i, j, k]
     if fl & (L.FLUID | L.INTERFACE):
-        fo = fsrc[i, j, k]  # own post-collision values of the last step
+        fo = load19(fsrc, i, j, k)  # own post-collision values of the last step
         fin = ti.Vector.zero(ti.f32, 19)
         fin[0] = fo[0]
         gas_mask = 0
@@ -387,7 +409,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
             u = u_cap
             J = rho * u_cap
             P, D = pair_sums(fin)
-        fdst[i, j, k] = collide(fin[0], P, D, rho, inv_rho, J, u, tau0, les_c, g, les)
+        store19(fdst, i, j, k, collide(fin[0], P, D, rho, inv_rho, J, u, tau0, les_c, g, les))
         if ti.static(free_surface):
             # the surface passes need the density; the plain step leaves it to
             # store_density when it is read
@@ -446,8 +468,27 @@ def store_density(f: F19, flag: U8, rho: F32):
     n = interior(flag)
     for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
         if flag[i, j, k] & (L.FLUID | L.INTERFACE):
-            r, _ = moments(f[i, j, k])
+            r, _ = moments(load19(f, i, j, k))
             rho[i, j, k] = r
+
+
+@ti.kernel
+def read_distributions(f: F19, out: ti.types.ndarray(dtype=ti.f32, ndim=4)):
+    """Copy the distributions ``f`` into ``out`` (X, Y, Z, 19), in lattice order."""
+    for i, j, k in ti.ndrange(out.shape[0], out.shape[1], out.shape[2]):
+        v = load19(f, i, j, k)
+        for q in ti.static(range(19)):
+            out[i, j, k, q] = v[q]
+
+
+@ti.kernel
+def write_distributions(f: F19, src: ti.types.ndarray(dtype=ti.f32, ndim=4)):
+    """Copy ``src`` (X, Y, Z, 19), in lattice order, into the distributions ``f``."""
+    for i, j, k in ti.ndrange(src.shape[0], src.shape[1], src.shape[2]):
+        v = ti.Vector.zero(ti.f32, 19)
+        for q in ti.static(range(19)):
+            v[q] = src[i, j, k, q]
+        store19(f, i, j, k, v)
 
 
 @ti.func
@@ -492,11 +533,11 @@ def _surface_2_cell(i, j, k, n, f: ti.template(), flag: ti.template(), rho: ti.t
             a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
             fn = flag[a, b, c]
             if (fn & (L.FLUID | L.INTERFACE)) != 0 and (fn & L.TO_GAS) == 0:
-                _, un = fluid_velocity(f[a, b, c], g)
+                _, un = fluid_velocity(load19(f, a, b, c), g)
                 us += un
                 cnt += 1
         _, u_n = neighbour_mean(0.0, us, cnt)  # the density is the atmosphere's, not theirs
-        f[i, j, k] = feq(1.0, u_n)
+        store19(f, i, j, k, feq(1.0, u_n))
         rho[i, j, k] = 1.0
     elif fl == L.IG:
         for q in ti.static(range(1, 19)):
@@ -635,7 +676,7 @@ def velocity(f: F19, flag: U8, g: ti.f32,
     n = interior(flag)
     for i, j, k in ti.ndrange(n[0], n[1], n[2]):
         if flag[i + 1, j + 1, k + 1] & (L.FLUID | L.INTERFACE):
-            _, u = fluid_velocity(f[i + 1, j + 1, k + 1], g)
+            _, u = fluid_velocity(load19(f, i + 1, j + 1, k + 1), g)
             for a in ti.static(range(3)):
                 out[i, j, k, a] = u[a]
 
@@ -714,7 +755,7 @@ def apply_cover(f: F19, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 for q in ti.static(range(1, 19)):
                     a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
                     if transit[a, b, c] == 0 and (flag[a, b, c] & (L.FLUID | L.INTERFACE)) != 0:
-                        r, un = fluid_velocity(f[a, b, c], g)
+                        r, un = fluid_velocity(load19(f, a, b, c), g)
                         rs += r
                         us += un
                         cnt += 1
@@ -723,7 +764,7 @@ def apply_cover(f: F19, code: ti.i32, flag: U8, bulk: U8, obst: U8,
                 wall_u[i, j, k] = ti.Vector([0.0, 0.0, 0.0])
                 if cnt > 0 or m != 0.0:
                     rho_n, u_n = neighbour_mean(rs, us, cnt)
-                    f[i, j, k] = feq(rho_n, u_n)
+                    store19(f, i, j, k, feq(rho_n, u_n))
                     rho[i, j, k] = rho_n
                     flag[i, j, k] = ti.u8(L.INTERFACE)
                     phi[i, j, k] = ti.min(ti.max(m / rho_n, 0.0), 1.0)

@@ -73,6 +73,13 @@ _NO_BLOW_UP = 2**31 - 1
 #: threads run a cell each in lock-step (coalesced loads), cell-major on the CPU, where a
 #: thread walks a column and bench/bench_lbm.py measured it faster.
 SOA_BY_ARCH = {"cpu": False, "cuda": True, "vulkan": True}
+#: where each direction lies in a cell's 76-byte record (cell-major layout): first the
+#: rest value, then one of each reverse pair, then their reverses. The collision computes
+#: a pair's two values as A + B and A - B; stored side by side (lattice order), LLVM's SLP
+#: vectoriser packs each pair into a 2-lane vector and spends about as many shuffles on it
+#: as it saves arithmetic; in this order it leaves them scalar (plain step 1.08x, paired
+#: in one process).
+CELL_ORDER = (0,) + tuple(range(1, L.Q, 2)) + tuple(range(2, L.Q, 2))
 __all__ = ["FreeSurfaceLBM", "SimulationBlowUp", "ensure_taichi"]
 _STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
                "mass0", "shape")
@@ -520,7 +527,7 @@ class FreeSurfaceLBM:
         self._start()
         self._current_density()
         d = {
-            "f": self._f[self._cur].to_numpy(),
+            "f": self._distributions(),
             "flag": self._flag.to_numpy(),
             "mass": self._mass.to_numpy(),
             "massex": self._massex.to_numpy(),
@@ -538,6 +545,13 @@ class FreeSurfaceLBM:
             d[f"pose_step/{name}"] = np.array(mv.pose_step, dtype=np.int64)
         return d
 
+    def _distributions(self) -> np.ndarray:
+        """(X, Y, Z, 19) float32 current distributions of the padded grid, lattice order."""
+        nx, ny, nz = self.shape
+        out = np.zeros((nx + 2, ny + 2, nz + 2, L.Q), dtype=np.float32)
+        K.read_distributions(self._f[self._cur], out)
+        return out
+
     def load_state_dict(self, d: dict) -> None:
         """Restore a :meth:`state_dict` into a solver built with the same scene."""
         missing = [k for k in _STATE_KEYS if k not in d]
@@ -551,9 +565,9 @@ class FreeSurfaceLBM:
             if f"pose/{name}" not in d:
                 raise UserError(f"checkpoint lacks the pose of moving obstacle {name!r}")
         self._started = True
-        f = np.asarray(d["f"], dtype=np.float32)
+        f = np.ascontiguousarray(d["f"], dtype=np.float32)
         for buf in self._f:
-            buf.from_numpy(f)
+            K.write_distributions(buf, f)
         self._cur = 0
         self._flag.from_numpy(np.asarray(d["flag"], dtype=np.uint8))
         self._mass.from_numpy(np.asarray(d["mass"], dtype=np.float32))
@@ -612,8 +626,8 @@ def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
         if soa:  # direction q of cell (i, j, k) at q * X * Y * Z + (i * Y + j) * Z + k
             for q in range(19):
                 fb.dense(ti.ijk, shape).place(f.get_scalar_field(q))
-        else:  # at ((i * Y + j) * Z + k) * 19 + q
-            fb.dense(ti.ijk, shape).place(f)
+        else:  # at ((i * Y + j) * Z + k) * 19 + CELL_ORDER.index(q)
+            fb.dense(ti.ijk, shape).place(*(f.get_scalar_field(q) for q in CELL_ORDER))
         bufs.append(f)
     flag, obst, transit, bulk = (ti.field(ti.u8) for _ in range(4))
     mass, massex, phi, rho = (ti.field(ti.f32) for _ in range(4))
