@@ -4,9 +4,10 @@ Field shapes are compile-time constants in Taichi, so a grid shape the offline c
 seen builds every solver kernel anew. Measured here, each in its own process, the settings
 alternating:
 - a cold build (an empty offline cache) of a short coarse pour, with Taichi's own IR
-  optimisation (its default) and without it (what ``ensure_taichi`` uses on the CPU);
+  optimisation (its default, what ``ensure_taichi`` uses) and without it
+  (``POURGEN_FAST_BUILD=1``, what the test suite uses);
 - the plain and free-surface step on a 128^3 box under both settings (cell updates per
-  CPU-second), so the build saving is not paid for in the step;
+  CPU-second): what the build saving costs in the step;
 - a warm build (cache filled) with and without the memoised source positions of
   ``pourgen.sim.taichi_frontend``.
 """

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +10,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# Tests build the solver's kernels for many small grid shapes and step each only briefly:
+# skip Taichi's IR optimisation (7x cheaper builds, slower steps; see ensure_taichi). Set
+# before any test imports the solver; CLI subprocesses inherit it.
+os.environ.setdefault("POURGEN_FAST_BUILD", "1")
 
 
 @pytest.fixture

@@ -100,18 +100,19 @@ def ensure_taichi(arch: str = "auto") -> str:
                             f"cannot switch to {arch}")
         return _TAICHI_ARCH
     taichi_frontend.install()
+    # Field shapes are compile-time constants, so every new grid shape builds every kernel
+    # anew. Taichi's own IR optimisation of the unrolled 19-direction kernels is most of
+    # that build (7x the rest on the CPU here) and buys the step its speed (the lean
+    # collision steps about half as fast without it); POURGEN_FAST_BUILD=1 skips it where
+    # build time matters more than step time (the test suite; bench/bench_frontend.py).
+    fast_build = os.environ.get("POURGEN_FAST_BUILD", "0") == "1"
     cache = Path(os.environ.get("POURGEN_CACHE", Path.home() / ".cache" / "pourgen")) / "taichi"
     cache.mkdir(parents=True, exist_ok=True)
     wanted = {"cpu": [ti.cpu], "cuda": [ti.cuda], "vulkan": [ti.vulkan],
               "auto": [ti.cuda, ti.vulkan, ti.cpu]}[arch]
     for a in wanted:
         try:
-            # Field shapes are compile-time constants, so every new grid shape builds every
-            # kernel anew. On the CPU, Taichi's own IR optimisation of the unrolled
-            # 19-direction kernels is most of that build (about 230 s of CPU for a new shape
-            # here, 16 s without it) and LLVM's optimiser leaves the step as fast without it
-            # (bench/bench_frontend.py); GPUs keep Taichi's default.
-            ti.init(arch=a, default_fp=ti.f32, offline_cache=True, advanced_optimization=a != ti.cpu,
+            ti.init(arch=a, default_fp=ti.f32, offline_cache=True, advanced_optimization=not fast_build,
                     offline_cache_file_path=str(cache), log_level=ti.WARN)
         except Exception:  # noqa: BLE001 - taichi raises assorted errors per backend
             continue
