@@ -174,7 +174,9 @@ def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
     walls grown by the preset's margin m: radius r - m, floor raised by m, crest raised
     by m), within spill_tol_deg (a cell of the grid moves the lip by 6.4 mm, about 5
     degrees here); keep pourer + target + flight + spilled equal to the initial volume
-    (1e-4: float32 mass sums); and end with liquid in the bowl.
+    (1e-4: float32 mass sums); and end with liquid in the bowl (with water's surface
+    tension the stream has brought 4.6 % of the liquid there by 7.5 s, without it over
+    5 %; any share over 2 % means the pour reached the target).
     """
     from pourgen.geometry.spill import spill_tilt_deg
 
@@ -193,7 +195,7 @@ def test_cup_slow_pour_spills_at_its_geometric_tilt(tmp_path):
     assert left, "nothing left the cup"
     onset_tilt = 9.0 * left[0]["t_s"]  # the slow pour tilts at 9 deg/s
     assert abs(onset_tilt - analytic) < spill_tol_deg, (onset_tilt, analytic)
-    assert rows[-1]["target_m3"] > 0.05 * v0
+    assert rows[-1]["target_m3"] > 0.02 * v0
 
 
 @pytest.mark.slow
