@@ -29,6 +29,7 @@ Usage: python bench/bench_lbm.py [--arch cpu|cuda|vulkan|auto] [--n 128] [--seco
 """
 
 import argparse
+import inspect
 import json
 import os
 import shutil
@@ -164,8 +165,18 @@ def child(args) -> dict:
     types = fs.cell_types()
     share = {kind: float(np.mean(types == code)) for kind, code in (
         ("gas", 0), ("fluid", 1), ("interface", 2), ("solid", 3))}
-    return {"arch": arch, "loop3d": loop3d, "plain": plain_rate, "plain_cpu": plain_cpu,
-            "free_surface": fs_rate, "free_surface_cpu": fs_cpu, "share": share}
+    out = {"arch": arch, "loop3d": loop3d, "plain": plain_rate, "plain_cpu": plain_cpu,
+           "free_surface": fs_rate, "free_surface_cpu": fs_cpu, "share": share}
+    del fs
+    if "surface_tension_n_m" in inspect.signature(Units.from_resolution).parameters:
+        # the same free-surface scene without the curvature passes (solvers before surface
+        # tension, such as the baseline's, measure only this one as "free_surface")
+        units0 = Units.from_resolution((side, side, side), n, max_speed_m_s=1.0, surface_tension_n_m=0.0)
+        fs0 = S.FreeSurfaceLBM(units0, arch=arch, **extra)
+        fs0.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
+        fs0.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
+        out["free_surface_no_tension"], out["free_surface_no_tension_cpu"] = mlups(ti, fs0, args.seconds)
+    return out
 
 
 # ------------------------------------------------------------------ orchestration (parent)
@@ -334,6 +345,16 @@ def main() -> None:
         "lbm_free_surface_mlup_per_cpu_s": (med(best, "free_surface_cpu"), "MLUP/CPU-s",
                                             f"free-surface step, per CPU-second, {where}"),
     }
+    if "free_surface_no_tension" in figures[best][0]:
+        fs0 = med(best, "free_surface_no_tension")
+        print(f"free surface without surface tension {fs0:.1f} MLUPS, {fs0 / plain:.2f} x plain")
+        out["lbm_free_surface_no_tension_mlups"] = (
+            fs0, "MLUPS", f"the free-surface step without surface tension (no curvature passes), {where}")
+        out["lbm_free_surface_no_tension_vs_plain"] = (fs0 / plain, "ratio",
+                                                       "plain stream-collide rate, same rounds")
+        out["lbm_free_surface_no_tension_mlup_per_cpu_s"] = (
+            med(best, "free_surface_no_tension_cpu"), "MLUP/CPU-s",
+            f"free-surface step without surface tension, per CPU-second, {where}")
     other = "direction-major" if best == "cell-major" else "cell-major"
     out[f"lbm_plain_{other.replace('-', '_')}_vs_{best.replace('-', '_')}"] = (
         med(other, "plain") / plain, "ratio", f"plain step with {other} distributions "
@@ -349,6 +370,10 @@ def main() -> None:
             "MLUPS)"))
         out["lbm_free_surface_vs_baseline"] = (fs / base_fs, "ratio", (
             f"{baseline_name}: its free-surface step, same rounds ({base_fs:.1f} MLUPS)"))
+        if "free_surface_no_tension" in figures[best][0]:
+            out["lbm_free_surface_no_tension_vs_baseline"] = (
+                med(best, "free_surface_no_tension") / base_fs, "ratio",
+                f"{baseline_name}: its free-surface step (no surface tension), same rounds")
         cpu_plain = med(best, "plain_cpu") / med("baseline", "plain_cpu")
         cpu_fs = med(best, "free_surface_cpu") / med("baseline", "free_surface_cpu")
         out["lbm_plain_vs_baseline_per_cpu_s"] = (cpu_plain, "ratio", (
