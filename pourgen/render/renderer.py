@@ -311,7 +311,8 @@ class Renderer:
         corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
         key = mesh.interleaved() + mesh.index_bytes()
         if key not in self._baked:
-            self._baked = {**dict(list(self._baked.items())[-7:]), key: occlusion.bake(self.ctx, self.progs["shadow"], mesh)}
+            baked = occlusion.bake(self.ctx, self.progs["shadow"], mesh)
+            self._baked = {**dict(list(self._baked.items())[-7:]), key: baked}
         albedo = float(srgb_to_linear(texture).mean()) if np.asarray(texture).size else 0.0
         closed = not mesh.empty and is_closed(mesh.faces, len(mesh.vertices)) and \
             signed_volume_m3(mesh.vertices, mesh.faces) > 0.0
@@ -412,7 +413,8 @@ class Renderer:
         for name, c in self.containers.items():
             if c.gpu.count == 0:
                 continue
-            irradiance = occlusion.sky_irradiance(c.occlusion, self.sky_directions, np.asarray(poses[name], float)[:3, :3],
+            rotation = np.asarray(poses[name], float)[:3, :3]
+            irradiance = occlusion.sky_irradiance(c.occlusion, self.sky_directions, rotation,
                                                   self.env, self.env_rotation.T, below, c.albedo)
             c.gpu.upload_sky(np.hstack([irradiance, c.occlusion.open[:, None]]))
 

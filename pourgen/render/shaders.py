@@ -312,7 +312,8 @@ uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is >
 uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
 const int REFLECTION_STEPS = 16;
 const int HIDDEN_STEPS = 4;
-const float HIDDEN_TOLERANCE_M = 0.02;   // deeper than a floor slopes within a few pixels, shallower than a rim stands over it
+// deeper than a floor slopes within a few pixels, shallower than a rim stands over it
+const float HIDDEN_TOLERANCE_M = 0.02;
 uniform vec3 u_key_dir_view;
 uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
