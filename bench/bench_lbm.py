@@ -158,9 +158,14 @@ def child(args) -> dict:
     plain_rate, plain_cpu = mlups(ti, plain, args.seconds)
     loop3d = plain.loop3d
     del plain
-    fs = S.FreeSurfaceLBM(units, arch=arch, **extra)
-    fs.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
-    fs.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
+    def scene(units):
+        """A pool 0.6 deep with a column 0.9 high in one corner."""
+        sim = S.FreeSurfaceLBM(units, arch=arch, **extra)
+        sim.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
+        sim.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
+        return sim
+
+    fs = scene(units)
     fs_rate, fs_cpu = mlups(ti, fs, args.seconds)
     types = fs.cell_types()
     share = {kind: float(np.mean(types == code)) for kind, code in (
@@ -172,10 +177,7 @@ def child(args) -> dict:
         # the same free-surface scene without the curvature passes (solvers before surface
         # tension, such as the baseline's, measure only this one as "free_surface")
         units0 = Units.from_resolution((side, side, side), n, max_speed_m_s=1.0, surface_tension_n_m=0.0)
-        fs0 = S.FreeSurfaceLBM(units0, arch=arch, **extra)
-        fs0.add_liquid_box((0, 0, 0), (side, side, 0.6 * side))
-        fs0.add_liquid_box((0, 0, 0), (0.25 * side, 0.25 * side, 0.9 * side))
-        out["free_surface_no_tension"], out["free_surface_no_tension_cpu"] = mlups(ti, fs0, args.seconds)
+        out["free_surface_no_tension"], out["free_surface_no_tension_cpu"] = mlups(ti, scene(units0), args.seconds)
     return out
 
 
