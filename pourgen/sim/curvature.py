@@ -8,11 +8,15 @@ the higher pressure), see :func:`pourgen.sim.kernels.gas_density`.
 
 The curvature is kappa = div n of the unit normal n pointing out of the liquid, by finite
 differences of a smoothed fill (Bogner, Ruede & Harting, Phys. Rev. E 93, 043302, 2016,
-their "finite-difference" method), in four passes per step (:func:`interface_curvature`):
+their "finite-difference" method), in five passes per step (:func:`interface_curvature`),
+one over the grid and four over lists of the cells that need them (an interface cell and
+its neighbours are 1-3 % of a pour's grid):
 
-* :func:`mark_near`: the cells within one cell (26-neighbourhood) of an interface cell.
+* :func:`collect_interface`: the interface cells, listed (the one sweep: a flag per cell).
+* :func:`mark_near`: the non-solid cells within one cell (26-neighbourhood) of an
+  interface cell, listed once each and stamped with a number of this call's own.
 * :func:`smooth_fill`: S phi, the binomial smoothing (1, 2, 1)^3 / 64 of the fill, there
-  (elsewhere S phi = phi).
+  (elsewhere S phi = phi: the cells around are all liquid or all gas).
 * :func:`normals`: at the same cells, n = -grad(S phi) / |grad(S phi)| by the isotropic
   27-point (Sobel) difference; the two together are the 5 x 5 x 5 stencil [-1, -2, 0, 2, 1]
   / 8 across and (1, 4, 6, 4, 1) / 16 along each axis, computed as two 27-point passes
@@ -20,6 +24,12 @@ their "finite-difference" method), in four passes per step (:func:`interface_cur
 * :func:`curvatures`: at interface cells, kappa = div n by the same 27-point difference of
   the neighbours' normals: the curvature of the smoothed fill's level set through the cell
   centre.
+
+Each stencil reads its 27 cells directly, unrolled, where no wall is among them (most
+cells); beside a wall it takes the wall's stand-ins (below). On the 128^3 bench pool
+(0.9 % interface cells) the passes cost 7-8 ns per grid cell, against 23 ns when each ran
+over the whole grid. The lists are filled with atomic appends, in no fixed order, but
+each cell's value is computed on its own, so a run is bit-identical run to run.
 
 Why this method: on voxelised spheres with exact fills it gives the mean curvature to
 0.1 % at R = 4..16 cells with a 5-10 % scatter cell to cell; without the smoothing the
@@ -63,7 +73,7 @@ KAPPA_MAX = 2.0
 #: below this |grad phi| (1/cell) a cell has no meaningful normal (uniform fill around it).
 GRAD_MIN = 1e-6
 
-F32 = U8 = V3 = ti.template()
+F32 = U8 = V3 = I32 = ti.template()
 
 
 @ti.func
@@ -119,46 +129,6 @@ def _stand_in(flag: ti.template(), i, j, k, o, n, periodic: ti.template()):
 
 
 @ti.func
-def _interior(a, n, periodic: ti.template()):
-    """Is padded index a (from :func:`_at`) an interior cell (not the padding)?"""
-    inside = True
-    if ti.static(not periodic):
-        inside = a >= 1 and a <= n
-    return inside
-
-
-@ti.func
-def _mark_plane_cell(i, j, k, n, flag: ti.template(), near: ti.template(),
-                     periodic: ti.template()):
-    # an interface cell among the 9 of the (x, y) square around the cell
-    m = 0.0
-    for dx, dy in ti.static(ti.ndrange((-1, 2), (-1, 2))):
-        a, b = _at(i, dx, n[0], periodic[0]), _at(j, dy, n[1], periodic[1])
-        if flag[a, b, k] & L.INTERFACE:
-            m = 1.0
-    near[i, j, k][0] = m
-
-
-@ti.func
-def _mark_column_cell(i, j, k, n, near: ti.template(), periodic: ti.template()):
-    # ... among the three squares of the cube around the cell
-    m = 0.0
-    for dz in ti.static(range(-1, 2)):
-        c = _at(k, dz, n[2], periodic[2])
-        if _interior(c, n[2], periodic[2]) and near[i, j, c][0] > 0.5:
-            m = 1.0
-    near[i, j, k][1] = m
-    return m > 0.5
-
-
-@ti.func
-def _is_near(i, j, k, near: ti.template()):
-    """Is an interface cell within one cell (26-neighbourhood or itself)? (After
-    :func:`smooth_fill`.)"""
-    return near[i, j, k][1] > 0.5
-
-
-@ti.func
 def _weight(dx, dy, dz):
     """2^(3 - |dx| - |dy| - |dz|): the 27-point binomial weights (1, 2, 1)^3 (sum 64), and
     times the offset / 32 the isotropic (Sobel) difference, 4, 2, 1 for face, edge and
@@ -167,133 +137,207 @@ def _weight(dx, dy, dz):
 
 
 @ti.func
-def _smooth_cell(i, j, k, n, flag: ti.template(), phi: ti.template(), near: ti.template(),
-                 smooth: ti.template(), periodic: ti.template()):
-    is_near = _mark_column_cell(i, j, k, n, near, periodic)
-    if (flag[i, j, k] & L.SOLID) == 0:
-        v = phi[i, j, k]
-        # away from the interface the neighbourhood is all liquid or all gas: S phi = phi
-        if is_near:
-            acc = 0.0
-            # loops, not unrolled: 27 cells with stand-in searches compile to much code
-            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-                src, _ = _stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)
-                acc += _weight(dx, dy, dz) * phi[src]
-            v = acc / 64.0
-        smooth[i, j, k] = v
+def _cell(c, shape):
+    """Padded (i, j, k) of linear index c = (i * Y + j) * Z + k."""
+    k = c % shape[2]
+    ij = c // shape[2]
+    return ti.Vector([ij // shape[1], ij % shape[1], k])
 
 
 @ti.func
-def _normal_cell(i, j, k, n, flag: ti.template(), smooth: ti.template(), normal: ti.template(),
-                 periodic: ti.template()):
-    # normal holds the near-interface marks until written here (this cell's only)
-    if (flag[i, j, k] & L.SOLID) == 0 and _is_near(i, j, k, normal):
+def _clear_of_edges(c, s):
+    """Is padded cell c two or more cells from the grid's edge, so that c + o (|o_a| <= 1)
+    is an interior cell, no clamping or wrapping needed?"""
+    return (c[0] >= 2 and c[0] <= s[0] - 3 and c[1] >= 2 and c[1] <= s[1] - 3
+            and c[2] >= 2 and c[2] <= s[2] - 3)
+
+
+@ti.func
+def _smoothed(i, flag: ti.template(), phi: ti.template(), smooth: ti.template(),
+              stamp: ti.template(), sid):
+    """S phi at padded cell i (not solid): the smoothed fill where :func:`smooth_fill` wrote
+    it this call (stamp sid), else phi (all liquid or all gas around: smoothing would not
+    change it)."""
+    v = phi[i]
+    if stamp[i] == sid:
+        v = smooth[i]
+    return v
+
+
+@ti.kernel
+def collect_interface(flag: U8, cells: I32, count: I32, loop3d: ti.template()):
+    """The interface cells' linear padded indices into cells[0 : count[0]] (in no fixed
+    order: every later pass computes each cell on its own).
+
+    flag: (X, Y, Z) u8 padded cell flags; cells: (X * Y * Z,) int32; count: (2,) int32.
+    """
+    count[0] = 0
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, s[0] - 1), (1, s[1] - 1), (1, s[2] - 1)):
+            if flag[i, j, k] & L.INTERFACE:
+                cells[ti.atomic_add(count[0], 1)] = (i * s[1] + j) * s[2] + k
+    else:
+        for i, j in ti.ndrange((1, s[0] - 1), (1, s[1] - 1)):
+            for k in range(1, s[2] - 1):
+                if flag[i, j, k] & L.INTERFACE:
+                    cells[ti.atomic_add(count[0], 1)] = (i * s[1] + j) * s[2] + k
+
+
+@ti.kernel
+def mark_near(flag: U8, cells: I32, near: I32, count: I32, stamp: I32, sid: ti.i32,
+              periodic: ti.template()):
+    """The non-solid cells within one cell (26-neighbourhood or itself) of an interface
+    cell, each once, into near[0 : count[1]], each stamped ``sid`` (a number this call
+    only: no field is cleared between calls).
+
+    cells, count: after :func:`collect_interface`; near: (X * Y * Z,) int32; stamp: (X,
+    Y, Z) int32, below sid everywhere before the call.
+    """
+    count[1] = 0
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    n = s - 2
+    for t in range(count[0]):
+        c = _cell(cells[t], s)
+        for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+            idx = _index(c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+            # the padding is solid; a plain read first spares most atomics (a near cell
+            # is seen from up to 27 interface cells)
+            if (flag[idx] & L.SOLID) == 0 and stamp[idx] != sid:
+                if ti.atomic_max(stamp[idx], sid) != sid:
+                    near[ti.atomic_add(count[1], 1)] = (idx[0] * s[1] + idx[1]) * s[2] + idx[2]
+
+
+@ti.kernel
+def smooth_fill(flag: U8, phi: F32, near: I32, count: I32, smooth: F32,
+                periodic: ti.template()):
+    """S phi, the fill smoothed by (1, 2, 1)^3 / 64, at the cells :func:`mark_near` listed.
+
+    smooth: (X, Y, Z) float32, written there only (elsewhere S phi = phi,
+    :func:`_smoothed`).
+    """
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    n = s - 2
+    for t in range(count[1]):
+        c = _cell(near[t], s)
+        acc = 0.0
+        seen = ti.u8(L.SOLID)  # the neighbours' flags or-ed: is a wall among them?
+        if _clear_of_edges(c, s):  # unrolled, the neighbours read directly
+            seen = ti.u8(0)
+            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                j = c + ti.Vector([dx, dy, dz])
+                seen |= flag[j]
+                acc += _weight(dx, dy, dz) * phi[j]
+        if seen & L.SOLID:  # walls mirror the liquid: the loop with stand-ins (the same sum
+            acc = 0.0  # in the same order where no wall is near)
+            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+                src, _ = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+                acc += _weight(dx, dy, dz) * phi[src]
+        smooth[c] = acc / 64.0
+
+
+@ti.kernel
+def normals(flag: U8, phi: F32, near: I32, count: I32, smooth: F32, stamp: I32, sid: ti.i32,
+            normal: V3, periodic: ti.template()):
+    """Unit normals (out of the liquid) of the smoothed fill at the listed near cells.
+
+    smooth: after :func:`smooth_fill`; normal: (X, Y, Z) x 3 float32, written at the
+    near cells (zero where the fill around is uniform), the only cells
+    :func:`curvatures` reads.
+    """
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    n = s - 2
+    for t in range(count[1]):
+        c = _cell(near[t], s)
         g = ti.Vector([0.0, 0.0, 0.0])
-        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-            o = ti.Vector([dx, dy, dz])
-            src, _ = _stand_in(flag, i, j, k, o, n, periodic)
-            g += (_weight(dx, dy, dz) / 32.0 * smooth[src]) * o
+        seen = ti.u8(L.SOLID)
+        if _clear_of_edges(c, s):
+            seen = ti.u8(0)
+            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                if ti.static(dx != 0 or dy != 0 or dz != 0):  # the centre's weight is 0
+                    o = ti.Vector([dx, dy, dz])
+                    j = c + o
+                    seen |= flag[j]
+                    g += (_weight(dx, dy, dz) / 32.0 * _smoothed(j, flag, phi, smooth, stamp, sid)) * o
+        if seen & L.SOLID:
+            g = ti.Vector([0.0, 0.0, 0.0])
+            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+                o = ti.Vector([dx, dy, dz])
+                src, _ = _stand_in(flag, c[0], c[1], c[2], o, n, periodic)
+                g += (_weight(dx, dy, dz) / 32.0 * _smoothed(src, flag, phi, smooth, stamp, sid)) * o
         norm = g.norm()
         nv = ti.Vector([0.0, 0.0, 0.0])
         if norm > GRAD_MIN:
             nv = -g / norm
-        normal[i, j, k] = nv
+        normal[c] = nv
 
 
-@ti.func
-def _curvature_cell(i, j, k, n, flag: ti.template(), normal: ti.template(),
-                    curv: ti.template(), periodic: ti.template()):
-    if flag[i, j, k] & L.INTERFACE:
+@ti.kernel
+def curvatures(flag: U8, cells: I32, count: I32, normal: V3, curv: F32,
+               periodic: ti.template()):
+    """kappa = 1/R1 + 1/R2 (1/cell, > 0 where the liquid is convex) at the interface cells
+    :func:`collect_interface` listed.
+
+    normal: after :func:`normals`; curv: (X, Y, Z) float32, written at interface cells
+    only (the only cells whose gas density reads it).
+    """
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    n = s - 2
+    for t in range(count[0]):
+        c = _cell(cells[t], s)
         kappa = 0.0
-        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-            src, flip = _stand_in(flag, i, j, k, ti.Vector([dx, dy, dz]), n, periodic)
-            nv = normal[src] * flip
-            kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
-        curv[i, j, k] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
+        seen = ti.u8(L.SOLID)
+        if _clear_of_edges(c, s):
+            seen = ti.u8(0)
+            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+                if ti.static(dx != 0 or dy != 0 or dz != 0):
+                    j = c + ti.Vector([dx, dy, dz])
+                    seen |= flag[j]
+                    nv = normal[j]
+                    kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
+        if seen & L.SOLID:
+            kappa = 0.0
+            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+                src, flip = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+                nv = normal[src] * flip
+                kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
+        curv[c] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
 
 
-@ti.kernel
-def mark_near(flag: U8, near: V3, periodic: ti.template(), loop3d: ti.template()):
-    """The first half of marking the cells within one cell (26-neighbourhood or itself) of
-    an interface cell, separably (9 + 3 reads per cell instead of 27): near[..][0] = 1
-    where an interface cell lies in the cell's (x, y) square of 9, else 0, at every
-    interior cell; :func:`smooth_fill` completes the marks along z.
+class Scratch:
+    """The passes' working fields for one padded grid shape: the interface and near-cell
+    lists (int32, a cell each at most), their lengths and the near stamps (int32 per
+    cell): 12 bytes per cell. Placed with the solver's fields (:meth:`place`)."""
 
-    flag: (X, Y, Z) u8 padded cell flags; near: (X, Y, Z) x 3 float32 (the normal field,
-    which :func:`normals` then overwrites where it is marked).
-    """
-    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
-    if ti.static(loop3d):
-        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _mark_plane_cell(i, j, k, n, flag, near, periodic)
-    else:
-        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-            for k in range(1, n[2] + 1):
-                _mark_plane_cell(i, j, k, n, flag, near, periodic)
+    #: stamps handed out in this process, rising: a stamp left in a reused field by any
+    #: earlier call is below every later call's, so no field needs clearing.
+    _next_stamp = 0
 
+    def __init__(self, fb, shape: tuple) -> None:
+        cells = shape[0] * shape[1] * shape[2]
+        self.cells, self.near, self.count, self.stamp = (ti.field(ti.i32) for _ in range(4))
+        fb.dense(ti.i, cells).place(self.cells)
+        fb.dense(ti.i, cells).place(self.near)
+        fb.dense(ti.i, 2).place(self.count)
+        fb.dense(ti.ijk, shape).place(self.stamp)
 
-@ti.kernel
-def smooth_fill(flag: U8, phi: F32, near: V3, smooth: F32, periodic: ti.template(),
-                loop3d: ti.template()):
-    """S phi, the fill smoothed by (1, 2, 1)^3 / 64, at every non-solid cell.
-
-    flag: (X, Y, Z) u8 padded cell flags; phi: (X, Y, Z) float32 fill; near: after
-    :func:`mark_near`; its near[..][1] is set here at every interior cell, 1 within one
-    cell of an interface cell, else 0; smooth: (X, Y, Z) float32, written at non-solid
-    cells (phi itself where unmarked, where smoothing would not change it).
-    """
-    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
-    if ti.static(loop3d):
-        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _smooth_cell(i, j, k, n, flag, phi, near, smooth, periodic)
-    else:
-        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-            for k in range(1, n[2] + 1):
-                _smooth_cell(i, j, k, n, flag, phi, near, smooth, periodic)
+    @classmethod
+    def stamp_id(cls) -> int:
+        cls._next_stamp += 1
+        return cls._next_stamp
 
 
-@ti.kernel
-def normals(flag: U8, smooth: F32, normal: V3, periodic: ti.template(), loop3d: ti.template()):
-    """Unit normals (out of the liquid) of the smoothed fill near interface cells.
-
-    flag as in :func:`smooth_fill`; smooth: its output; normal: (X, Y, Z) x 3 float32
-    holding :func:`mark_near`'s marks, written at the marked cells (zero where the fill
-    around is uniform), the only cells :func:`curvatures` reads.
-    """
-    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
-    if ti.static(loop3d):
-        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _normal_cell(i, j, k, n, flag, smooth, normal, periodic)
-    else:
-        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-            for k in range(1, n[2] + 1):
-                _normal_cell(i, j, k, n, flag, smooth, normal, periodic)
-
-
-@ti.kernel
-def curvatures(flag: U8, normal: V3, curv: F32, periodic: ti.template(),
-               loop3d: ti.template()):
-    """kappa = 1/R1 + 1/R2 (1/cell, > 0 where the liquid is convex) at interface cells.
-
-    flag, normal as in :func:`normals` (run first); curv: (X, Y, Z) float32, written
-    at interface cells only (the only cells whose gas density reads it).
-    """
-    n = ti.Vector([flag.shape[0] - 2, flag.shape[1] - 2, flag.shape[2] - 2])
-    if ti.static(loop3d):
-        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _curvature_cell(i, j, k, n, flag, normal, curv, periodic)
-    else:
-        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
-            for k in range(1, n[2] + 1):
-                _curvature_cell(i, j, k, n, flag, normal, curv, periodic)
-
-
-def interface_curvature(flag, phi, normal, curv, periodic: tuple, loop3d: bool) -> None:
+def interface_curvature(flag, phi, normal, curv, scratch: Scratch, periodic: tuple,
+                        loop3d: bool) -> None:
     """The passes in order: ``curv`` (X, Y, Z) float32 ends with kappa at interface cells;
-    elsewhere it holds the smoothed fill, its scratch use in between (no other cell's
-    curvature is read), as ``normal`` holds the near-interface marks until the normals
-    replace them. Fields as in :func:`smooth_fill` and :func:`normals`."""
-    mark_near(flag, normal, periodic, loop3d)
-    smooth_fill(flag, phi, normal, curv, periodic, loop3d)
-    normals(flag, curv, normal, periodic, loop3d)
-    curvatures(flag, normal, curv, periodic, loop3d)
+    at the other cells near them it holds the smoothed fill, its scratch use in between
+    (no other cell's curvature is read), and elsewhere what it held before. One sweep
+    over the grid (the flags, to list the interface cells); the rest runs over the
+    interface cells and their neighbours only (1-3 % of a pour's grid)."""
+    sid = Scratch.stamp_id()
+    sc = scratch
+    collect_interface(flag, sc.cells, sc.count, loop3d)
+    mark_near(flag, sc.cells, sc.near, sc.count, sc.stamp, sid, periodic)
+    smooth_fill(flag, phi, sc.near, sc.count, curv, periodic)
+    normals(flag, phi, sc.near, sc.count, curv, sc.stamp, sid, normal, periodic)
+    curvatures(flag, sc.cells, sc.count, normal, curv, periodic)

@@ -194,7 +194,7 @@ class FreeSurfaceLBM:
         self._mass, self._massex = fields.mass, fields.massex
         self._phi, self._rho = fields.phi, fields.rho
         self._wall_u, self._bad = fields.wall_u, fields.bad
-        self._normal, self._curv = fields.normal, fields.curv
+        self._normal, self._curv, self._scratch = fields.normal, fields.curv, fields.scratch
         self._cur = 0  # which of the two buffers in _f holds the current distributions
         self.steps = 0
         self._started = False
@@ -359,8 +359,8 @@ class FreeSurfaceLBM:
         for _ in range(int(n)):
             src, dst = self._f[self._cur], self._f[1 - self._cur]
             if tension:
-                C.interface_curvature(self._flag, self._phi, self._normal, self._curv, per,
-                                      self.loop3d)
+                C.interface_curvature(self._flag, self._phi, self._normal, self._curv,
+                                      self._scratch, per, self.loop3d)
             K.stream_collide(src, dst, self._flag, self._bulk, self._mass, self._massex,
                              self._phi, self._rho, self._wall_u, self._bad, self.steps + 1,
                              self._tau0, self._les_c, self._g, self._les_c > 0.0,
@@ -606,6 +606,7 @@ class _Fields:
     bad: object  # (1,) int32: first step that blew up, or _NO_BLOW_UP
     normal: object  # (X, Y, Z) x 3 float32 interface normal (curvature scratch)
     curv: object  # (X, Y, Z) float32 interface curvature, 1/cell
+    scratch: object  # curvature.Scratch: the curvature passes' cell lists and stamps
 
 
 #: released field sets by padded shape. Taichi compiles a kernel per field it is given
@@ -641,9 +642,10 @@ def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
     curv = ti.field(ti.f32)
     fb.dense(ti.ijk, shape).place(normal)
     fb.dense(ti.ijk, shape).place(curv)
+    scratch = C.Scratch(fb, shape)
     fb.finalize()
     return _Fields(key, tuple(bufs), flag, obst, transit, bulk, mass, massex, phi, rho, wall_u,
-                   bad, normal, curv)
+                   bad, normal, curv, scratch)
 
 
 def _release_fields(fields: _Fields) -> None:

@@ -25,8 +25,13 @@ def _fields():
     """One set of padded fields for every case (taichi compiles the passes per field)."""
     if not _FIELDS:
         shape = (N + 2,) * 3
-        _FIELDS.extend((ti.field(ti.u8, shape), ti.field(ti.f32, shape),
-                        ti.Vector.field(3, ti.f32, shape), ti.field(ti.f32, shape)))
+        fb = ti.FieldsBuilder()
+        fields = (ti.field(ti.u8), ti.field(ti.f32), ti.Vector.field(3, ti.f32), ti.field(ti.f32))
+        for f in fields:
+            fb.dense(ti.ijk, shape).place(f)
+        scratch = C.Scratch(fb, shape)
+        fb.finalize()
+        _FIELDS.extend((*fields, scratch))
     return _FIELDS
 
 
@@ -44,10 +49,10 @@ def _curvature(fill: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     flags[fluid] = L.FLUID
     flags[interface] = L.INTERFACE
     flags[solid] = L.SOLID
-    flag, phi, normal, curv = _fields()
+    flag, phi, normal, curv, scratch = _fields()
     flag.from_numpy(np.pad(flags, 1, constant_values=L.SOLID))
     phi.from_numpy(np.pad(np.where(fluid, 1.0, fill), 1).astype(np.float32))
-    C.interface_curvature(flag, phi, normal, curv, (False, False, False), False)
+    C.interface_curvature(flag, phi, normal, curv, scratch, (False, False, False), False)
     return curv.to_numpy()[1:-1, 1:-1, 1:-1], interface
 
 
