@@ -198,8 +198,9 @@ def run_seeds(dataset_dir: Path, out_dir: Path, config: Path | str | Mapping[str
     ``OUT/summary.json`` over the seeds whose comparison is complete."""
     _check_names(tasks, models)
     out_dir = Path(out_dir)
-    for seed in seeds:
-        if not (out_dir / f"seed{seed}" / "eval" / "metrics.json").is_file():
+    for seed in seeds:  # a seed scored on other tasks only runs again for the missing ones
+        scored = out_dir / f"seed{seed}" / "eval"
+        if not all((scored / f"metrics_{t}.json").is_file() for t in tasks):
             run_comparison(dataset_dir, out_dir / f"seed{seed}", config, {**dict(overrides or {}), "seed": seed},
                            tasks, models, slack_max)
     return summarise_folder(dataset_dir, out_dir, tasks, models)

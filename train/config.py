@@ -53,6 +53,9 @@ class ModelConfig:
     kernel_size: int = setting(3, doc="trunk convolution kernel size (odd)", lo=1)
     frames: int = setting(32, doc="mfcnn input frames (32 in the paper)", lo=1)
     rec_channels: tuple[int, ...] = setting((16, 32, 32), doc="lstm prediction-branch widths (3)", lo=1)
+    pooled_layers: int = setting(0, doc="trunk layers followed by a 2x2 max-pool, the first ones "
+                                 "(0 = every layer, the paper's; fewer keep a finer output grid "
+                                 "on small inputs)", lo=0)
 
     def __post_init__(self) -> None:
         _check(self, "model")

@@ -101,7 +101,7 @@ def model_kwargs(name: str, cfg: TrainConfig) -> dict[str, Any]:
     """The keyword arguments of :func:`train.models.build_model` for ``name`` under ``cfg``."""
     m = cfg.model
     kw: dict[str, Any] = {"conv_channels": m.conv_channels, "fc_channels": m.fc_channels,
-                          "kernel_size": m.kernel_size}
+                          "kernel_size": m.kernel_size, "pooled_layers": m.pooled_layers}
     if name == "mfcnn":
         kw["frames"] = m.frames
     if name == "lstm":

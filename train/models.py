@@ -16,6 +16,11 @@ per pixel (liquid or not).
   paper fed the ground truth at the first training step; a network trained so learns
   to copy a truth it never gets at test).
 
+``pooled_layers`` (default: all) pools after the first that many trunk layers only: on
+inputs smaller than the paper's the later layers then keep a finer grid (at a quarter of
+the paper's width, 3 pooled layers of 5 give the bottleneck the paper's 5 pools gave its
+full-size images).
+
 Pools use ``ceil_mode`` so the bottleneck covers the whole image for any size; the
 deconvolution upsamples by the trunk's stride and is cropped to the input size. For
 detection the trunk downsamples by 32 while the prediction branch has 3 layers; its
@@ -90,14 +95,15 @@ def build_model(name: str, task: str, **kw) -> nn.Module:
 
 def conv_stack(in_channels: int, channels: tuple[int, ...], kernel_size: int,
                pools: tuple[int, ...]) -> nn.Sequential:
-    """Convolution + ReLU + max-pool per entry of ``channels`` (pool widths ``pools``)."""
+    """Convolution + ReLU + max-pool per entry of ``channels`` (pool widths ``pools``; a
+    width of 1 keeps the layer's grid, an identity in the pool's place)."""
     layers: list[nn.Module] = []
     c_in = in_channels
     for c_out, pool in zip(channels, pools, strict=True):
         layers += [
             nn.Conv2d(c_in, c_out, kernel_size, padding=kernel_size // 2),
             nn.ReLU(inplace=True),
-            nn.MaxPool2d(pool, pool, ceil_mode=True),
+            nn.MaxPool2d(pool, pool, ceil_mode=True) if pool > 1 else nn.Identity(),
         ]
         c_in = c_out
     return nn.Sequential(*layers)
@@ -130,12 +136,18 @@ class _FCNBase(nn.Module):
     kind = "frame"  # how the loop feeds it: frame | window | recurrent
 
     def __init__(self, in_channels: int, conv_channels: tuple[int, ...], fc_channels: int = 128,
-                 kernel_size: int = 3):
+                 kernel_size: int = 3, pooled_layers: int = 0):
         super().__init__()
         if kernel_size % 2 != 1:
             raise UserError(f"model.kernel_size = {kernel_size}: must be odd")
-        self.stride = 2 ** len(conv_channels)
-        self.trunk = conv_stack(in_channels, conv_channels, kernel_size, (2,) * len(conv_channels))
+        layers = len(conv_channels)
+        pooled = pooled_layers or layers
+        if not 1 <= pooled <= layers:
+            raise UserError(f"model.pooled_layers = {pooled_layers}: must be 0 (every layer) "
+                            f"or 1 to {layers}, the trunk's layer count")
+        self.stride = 2**pooled
+        pools = (2,) * pooled + (1,) * (layers - pooled)
+        self.trunk = conv_stack(in_channels, conv_channels, kernel_size, pools)
         self.feat_channels = conv_channels[-1]
         self.fc_channels = fc_channels
         self.fc2 = nn.Sequential(nn.Conv2d(fc_channels, fc_channels, 1), nn.ReLU(inplace=True))
@@ -158,8 +170,8 @@ class CNN(_FCNBase):
     kind = "frame"
 
     def __init__(self, in_channels: int, conv_channels: tuple[int, ...], fc_channels: int = 128,
-                 kernel_size: int = 3):
-        super().__init__(in_channels, conv_channels, fc_channels, kernel_size)
+                 kernel_size: int = 3, pooled_layers: int = 0):
+        super().__init__(in_channels, conv_channels, fc_channels, kernel_size, pooled_layers)
         self.fc1 = nn.Sequential(
             nn.Conv2d(self.feat_channels, fc_channels, 1), nn.ReLU(inplace=True)
         )
@@ -177,8 +189,8 @@ class MFCNN(_FCNBase):
     kind = "window"
 
     def __init__(self, in_channels: int, conv_channels: tuple[int, ...], fc_channels: int = 128,
-                 kernel_size: int = 3, frames: int = 32):
-        super().__init__(in_channels, conv_channels, fc_channels, kernel_size)
+                 kernel_size: int = 3, frames: int = 32, pooled_layers: int = 0):
+        super().__init__(in_channels, conv_channels, fc_channels, kernel_size, pooled_layers)
         if frames < 1:
             raise UserError(f"model.frames = {frames}: must be >= 1")
         self.frames = frames
@@ -238,7 +250,7 @@ def _rec_pools(stride: int) -> tuple[int, int, int]:
     """Pool widths of the 3-layer prediction branch whose product is the trunk stride."""
     pools = {8: (2, 2, 2), 16: (2, 2, 4), 32: (4, 4, 2), 64: (4, 4, 4)}
     if stride not in pools:
-        raise UserError(f"the lstm needs 3 to 6 trunk layers, got stride {stride}")
+        raise UserError(f"the lstm needs 3 to 6 pooled trunk layers, got stride {stride}")
     return pools[stride]
 
 
@@ -249,8 +261,9 @@ class LSTMCNN(_FCNBase):
     kind = "recurrent"
 
     def __init__(self, in_channels: int, conv_channels: tuple[int, ...], fc_channels: int = 128,
-                 kernel_size: int = 3, rec_channels: tuple[int, ...] = (16, 32, 32)):
-        super().__init__(in_channels, conv_channels, fc_channels, kernel_size)
+                 kernel_size: int = 3, rec_channels: tuple[int, ...] = (16, 32, 32),
+                 pooled_layers: int = 0):
+        super().__init__(in_channels, conv_channels, fc_channels, kernel_size, pooled_layers)
         rec_channels = tuple(rec_channels)
         if len(rec_channels) != 3:
             raise UserError(

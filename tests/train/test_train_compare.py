@@ -35,3 +35,18 @@ def test_seeds_curve_and_summary(synthetic_dataset, tmp_path):
     assert (out / "summary.md").read_text().count("| lstm |") == 1 and (out / "ap_curve.png").is_file()
     metrics = json.loads((out / "seed0" / "eval" / "metrics.json").read_text())
     assert metrics["tasks"]["tracking"]["models"]["cnn"]["checkpoint"] == "../tracking/cnn/final.pt"
+
+
+@pytest.mark.slow
+def test_a_task_asked_for_later_is_run_for_a_scored_seed(synthetic_dataset, tmp_path):
+    """A seed compared on tracking alone, then asked for detection as well: detection is
+    trained and scored, tracking's runs and scores are kept."""
+    out = tmp_path / "cmp"
+    cfg = {**TINY, "detection": {"model": {"conv_channels": [4, 4, 8, 8, 8]}}}
+    run_seeds(synthetic_dataset, out, cfg, seeds=(0,), tasks=("tracking",), models=("cnn",))
+    kept = (out / "seed0" / "eval" / "metrics_tracking.json").read_text()
+    summary = run_seeds(synthetic_dataset, out, cfg, seeds=(0,), tasks=("tracking", "detection"),
+                        models=("cnn",))
+    assert set(summary["tasks"]) == {"tracking", "detection"}
+    assert (out / "seed0" / "detection" / "cnn" / "final.pt").is_file()
+    assert (out / "seed0" / "eval" / "metrics_tracking.json").read_text() == kept

@@ -55,6 +55,29 @@ def test_trunk_depth_is_the_papers():
     assert len(convs) == 5 and model.stride == 32
 
 
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_pooled_layers_set_the_output_grid(name):
+    """With 3 of the 5 detection layers pooled, the trunk's grid is the input's / 8 (ceil),
+    the output still one logit per pixel; a count outside 0..5 is a user error."""
+    torch.manual_seed(0)
+    kw = {"conv_channels": SMALL["detection"], "fc_channels": 8, "pooled_layers": 3}
+    if name == "mfcnn":
+        kw["frames"] = 3
+    model = build_model(name, "detection", **kw)
+    assert model.stride == 8
+    pools = [m for m in model.trunk if isinstance(m, torch.nn.MaxPool2d)]
+    assert len(pools) == 3
+    h, w = SIZES["detection"]
+    x = _inputs(name, "detection")
+    feats = model.trunk(x.reshape(-1, *x.shape[-3:]))
+    assert feats.shape[-2:] == (-(-h // 8), -(-w // 8))
+    y = model(x)
+    assert y.shape[-2:] == (h, w) and torch.isfinite(y).all()
+    for bad in (-1, 6):
+        with pytest.raises(UserError, match="pooled_layers"):
+            build_model(name, "detection", conv_channels=SMALL["detection"], pooled_layers=bad)
+
+
 def test_lstm_state_carries_over_chunks():
     """Running 4 frames at once equals running 2 + 2 with the state passed on."""
     torch.manual_seed(1)
