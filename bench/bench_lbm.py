@@ -57,14 +57,18 @@ _F = 19 * 4  # one cell's distributions, bytes
 #: fill; surface_1 and surface_2 read every flag; surface_3 reads flag, mass, excess and
 #: density of settled cells (bulk liquid, empty gas) without writing, and writes flag,
 #: mass, excess and fill at the few that change (neglected here). Solid cells: flag, and
-#: the excess in surface_3.
+#: the excess in surface_3. With surface tension the curvature passes read every flag once
+#: (the interface cells listed); their stencils, over the interface cells and their
+#: neighbours (3 % of the bench's cells), read from cache (neglected).
+_CURV = 1
 BYTES = {
     "plain": {"fluid": 1 + 1 + 2 * _F, "solid": 1},
     "free_surface": {
-        "fluid": (1 + 1 + 2 * _F + 8 + 4 + 4) + 1 + 1 + (1 + 4 + 4 + 4),
-        "interface": (1 + 1 + 2 * _F + 8 + 4 + 4 + 4 + 1) + 1 + 1 + (1 + 4 + 4 + 4 + 1 + 4 + 4 + 4),
-        "gas": 1 + 1 + 1 + (1 + 4 + 4),
-        "solid": 1 + 1 + 1 + (1 + 4),
+        "fluid": (1 + 1 + 2 * _F + 8 + 4 + 4) + 1 + 1 + (1 + 4 + 4 + 4) + _CURV,
+        "interface": (1 + 1 + 2 * _F + 8 + 4 + 4 + 4 + 1) + 1 + 1 + (1 + 4 + 4 + 4 + 1 + 4 + 4 + 4)
+        + _CURV,
+        "gas": 1 + 1 + 1 + (1 + 4 + 4) + _CURV,
+        "solid": 1 + 1 + 1 + (1 + 4) + _CURV,
     },
 }
 
