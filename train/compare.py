@@ -109,11 +109,13 @@ def score_snapshots(dataset_dir: Path, seed_dir: Path, tasks: tuple[str, ...],
             run = seed_dir / task / name
             for snap in sorted((run / "snapshots").glob("full_*.pt")):
                 steps.setdefault(int(snap.stem.split("_")[1]), []).append(snap)
-        final_step = None
         for name in models:
-            if (seed_dir / task / name / "final.pt").is_file():
-                final_step = int(read_json(seed_dir / task / name / "config.json")["config"]["optim"]["full_steps"])
-                steps.setdefault(final_step, []).append(seed_dir / task / name / "final.pt")
+            # the last weights: final.pt, or a snapshot when a validation set chose final.pt
+            run = seed_dir / task / name
+            if (run / "final.pt").is_file():
+                last = int(read_json(run / "config.json")["config"]["optim"]["full_steps"])
+                if not (run / "snapshots" / f"full_{last:06d}.pt").is_file():
+                    steps.setdefault(last, []).append(run / "final.pt")
         curve[task] = {name: {} for name in models}
         for step in sorted(steps):
             where = seed_dir / "curve" / f"{task}_{step:06d}"

@@ -36,6 +36,10 @@ class DataConfig:
                                    lo_open=True)
     split_by: str = setting("sim", doc="hold out whole simulations (or whole sequences: renders "
                             "of one pour then lie on both sides)", choices=("render", "sim"))
+    val_fraction: float = setting(0.0, doc="share of the training simulations (or sequences) held "
+                                  "out to choose the weights by: final.pt is then the snapshot "
+                                  "(optim.snapshot_every) with the highest AP on them, slack 0 "
+                                  "(0 = the last weights)", lo=0.0, hi=0.9)
     workers: int = setting(2, doc="DataLoader worker processes (0 = decode in the loop)", lo=0)
 
     def __post_init__(self) -> None:

@@ -21,6 +21,10 @@ config, the split, the phase and the iteration (and the lstm's carried state), a
 resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i). With
 ``optim.snapshot_every``, the full phase also keeps its weights every that many
 iterations as ``OUT/snapshots/full_<step>.pt``, for the curve of test AP over training.
+With ``data.val_fraction``, that share of the training simulations is held out as a
+validation set: each snapshot (and the last weights, kept as a snapshot too) is scored
+there (AP at slack 0, ``OUT/val.json``), and ``final.pt`` holds the best-scoring one, so
+the number of iterations a network is scored at is chosen without the test set.
 Frames are decoded once into the dataset's cache (:class:`train.data.FrameStore`).
 TensorBoard logs go to ``OUT/tb``. When launched by ``torchrun`` (WORLD_SIZE > 1) the
 model is wrapped in DistributedDataParallel and only rank 0 writes.
@@ -43,7 +47,7 @@ from torch.utils.data import DataLoader
 
 from pourgen import __version__
 from pourgen.errors import UserError
-from pourgen.records import atomic_write_bytes, write_json
+from pourgen.records import atomic_write_bytes, read_json, write_json
 from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
 from train.data import (
     ClipDataset,
@@ -192,6 +196,21 @@ def _carry_from(stored: list[Mapping[str, torch.Tensor] | None] | None, device: 
             for c in stored or []]
 
 
+@torch.no_grad()
+def validation_ap(model: nn.Module, seqs: list, store: FrameStore) -> float:
+    """AP at slack 0 of ``model`` (on the CPU, eval mode) over every frame of ``seqs``,
+    each sequence played from its first frame as at test."""
+    from train.evaluate import predict_sequence  # (evaluate imports this module)
+    from train.metrics import SlackPR
+
+    pr = SlackPR(0)
+    model.eval()
+    for seq in seqs:
+        for _, prob, truth, _ in predict_sequence(model, seq, store):
+            pr.update(prob, truth)
+    return pr.curve(0).average_precision()
+
+
 def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> list[str]:
     keys = []
     for k in sorted(set(stored) | set(given)):
@@ -244,13 +263,22 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     where = _setup_dist(cfg)
     seqs = read_sequences(dataset_dir)
     train_seqs, test_seqs = split_sequences(seqs, cfg.data.test_fraction, cfg.data.split_by, cfg.seed)
+    val_seqs: list = []
+    if cfg.data.val_fraction > 0:
+        if not cfg.optim.snapshot_every:
+            raise UserError("data.val_fraction needs optim.snapshot_every > 0: the snapshots are "
+                            "what the validation set chooses between")
+        train_seqs, val_seqs = split_sequences(train_seqs, cfg.data.val_fraction, cfg.data.split_by,
+                                               cfg.seed + 1)
     if ckpt is not None:  # a resumed run keeps its split, even if the dataset has grown
         by_id = {s.render_id: s for s in seqs}
-        lost = [i for i in ckpt["split"]["train"] + ckpt["split"]["test"] if i not in by_id]
+        kept = ckpt["split"]["train"] + ckpt["split"]["test"] + ckpt["split"].get("val", [])
+        lost = [i for i in kept if i not in by_id]
         if lost:
             raise UserError(f"cannot resume: sequence {lost[0]} of the run's split is not in {dataset_dir}")
         train_seqs = [by_id[i] for i in ckpt["split"]["train"]]
         test_seqs = [by_id[i] for i in ckpt["split"]["test"]]
+        val_seqs = [by_id[i] for i in ckpt["split"].get("val", [])]
     size = tuple(cfg.data.size)
     kind = MODELS[name].kind
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -309,7 +337,8 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task,
             "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir),
             "split": {"train": [s.render_id for s in train_seqs],
-                      "test": [s.render_id for s in test_seqs]},
+                      "test": [s.render_id for s in test_seqs],
+                      "val": [s.render_id for s in val_seqs]},
             "pos_weight": pos_weight, "positive_rate": positive_rate,
             "version": __version__, "torch": torch.__version__, "init_from": init_from or None}
 
@@ -323,6 +352,21 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                          "optimizer": opt.state_dict() if optimizer else None,
                          "phase": phase, "step": step, "done": done,
                          "carry": _carry_to_cpu(carry)})
+
+    val_file = out_dir / "val.json"
+    val_scores: dict[str, float] = {}  # snapshot step -> validation AP
+    if val_seqs and ckpt is not None and val_file.is_file():
+        val_scores = read_json(val_file)["ap"]
+
+    def validate(step: int) -> None:
+        if not (val_seqs and where.main):
+            return
+        scorer = build_model(name, task, **model_kwargs(name, cfg))
+        scorer.load_state_dict({k: v.cpu() for k, v in
+                                (module.state_dict() if averaged is None else averaged).items()})
+        val_scores[str(step)] = round(validation_ap(scorer, val_seqs, store), 6)
+        log.info("%s %s validation AP %.4f at %d", task, name, val_scores[str(step)], step)
+        write_json(val_file, {"sequences": [s.render_id for s in val_seqs], "ap": val_scores})
 
     phases = [("crop", cfg.optim.crop_steps, cfg.optim.crop_batch, tuple(cfg.data.crop_size)),
               ("full", cfg.optim.full_steps, cfg.optim.batch, None)]
@@ -379,15 +423,32 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
             if done_steps % cfg.optim.checkpoint_every == 0 and done_steps < steps:
                 checkpoint(last, phase, done_steps, False, carry)
             every = cfg.optim.snapshot_every
-            if phase == "full" and every and done_steps % every == 0 and done_steps < steps:
-                checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase, done_steps,
-                           False, optimizer=False)
+            if phase == "full" and every:
+                # (the last weights are a snapshot too when the validation set chooses)
+                at_end = done_steps == steps
+                if (done_steps % every == 0 and not at_end) or (at_end and val_seqs):
+                    checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase,
+                               done_steps, at_end, optimizer=False)
+                    validate(done_steps)
         checkpoint(last, phase, steps, True, carry)
         if phase == "crop":
             checkpoint(out_dir / "crop.pt", phase, steps, True)
     if writer is not None:
         writer.close()
-    checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True, carry)
+    if val_seqs and where.main and cfg.optim.full_steps > 0:  # (not a crop-only run)
+        if str(cfg.optim.full_steps) not in val_scores:  # (resumed past the last snapshot)
+            checkpoint(out_dir / "snapshots" / f"full_{cfg.optim.full_steps:06d}.pt", "full",
+                       cfg.optim.full_steps, True, optimizer=False)
+            validate(cfg.optim.full_steps)
+        best = max(sorted(val_scores, key=int), key=lambda k: val_scores[k])  # earliest of ties
+        chosen = load_checkpoint(out_dir / "snapshots" / f"full_{int(best):06d}.pt")
+        _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None,
+                                     "selected": {"step": int(best), "val_ap": val_scores[best],
+                                                  "last_step": cfg.optim.full_steps}})
+        log.info("%s %s: final.pt holds the weights at %s (validation AP %.4f)", task, name, best,
+                 val_scores[best])
+    else:
+        checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True, carry)
     if where.world > 1:
         dist.barrier()  # the others wait until rank 0 has written
         if where.owns_group:

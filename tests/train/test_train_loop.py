@@ -254,3 +254,39 @@ def test_checkpoints_keep_the_moving_average_of_the_weights(synthetic_dataset, t
                                     {**avg, "optim.full_steps": 2, "optim.checkpoint_every": 1}, True))
     for key in ("state_dict", "trained_state_dict"):
         assert all(torch.equal(final[key][k], resumed[key][k]) for k in w0)
+
+
+@pytest.mark.parametrize("name", ["cnn", "lstm"])
+def test_validation_set_chooses_the_final_weights(synthetic_dataset, tmp_path, monkeypatch, name):
+    """With data.val_fraction, whole simulations of the training side are held out; every
+    snapshot and the last weights are scored there (here by a stand-in score falling
+    over training, so the first snapshot is the best), and final.pt holds the best
+    one's weights, chosen without the test set."""
+    import train.loop as loop
+
+    real = loop.validation_ap
+    falling = iter([0.5, 0.4, 0.3])
+    seen = []
+
+    def score(model, seqs, store):
+        seen.append(real(model, seqs, store))  # the real score runs on the validation set
+        return next(falling)
+
+    monkeypatch.setattr(loop, "validation_ap", score)
+    over = {"data.val_fraction": 0.3, "optim.full_steps": 6, "optim.snapshot_every": 2}
+    final = train(TINY, synthetic_dataset, tmp_path / name, name, "tracking", over, False)
+    ckpt = load_checkpoint(final)
+    split = ckpt["split"]
+    seqs = {s.render_id: s for s in read_sequences(synthetic_dataset)}
+    sims = {side: {seqs[i].sim_id for i in split[side]} for side in ("train", "val", "test")}
+    assert sims["val"] and not (sims["val"] & sims["train"]) and not (sims["val"] & sims["test"])
+    assert len(seen) == 3 and all(0.0 <= a <= 1.0 for a in seen)
+    assert json.loads((tmp_path / name / "val.json").read_text())["ap"] == {"2": 0.5, "4": 0.4, "6": 0.3}
+    assert ckpt["step"] == 2 and ckpt["selected"] == {"step": 2, "val_ap": 0.5, "last_step": 6}
+    first = load_checkpoint(tmp_path / name / "snapshots" / "full_000002.pt")["state_dict"]
+    last = load_checkpoint(tmp_path / name / "snapshots" / "full_000006.pt")["state_dict"]
+    assert all(torch.equal(v, first[k]) for k, v in ckpt["state_dict"].items())
+    assert not all(torch.equal(v, last[k]) for k, v in ckpt["state_dict"].items())
+    with pytest.raises(UserError, match="snapshot_every"):
+        train(TINY, synthetic_dataset, tmp_path / "no_snapshots", name, "tracking",
+              {"data.val_fraction": 0.3}, False)
