@@ -27,9 +27,10 @@ its neighbours are 1-3 % of a pour's grid):
 
 Each stencil reads its 27 cells directly, unrolled, where no wall is among them (most
 cells); beside a wall it takes the wall's stand-ins (below). On the 128^3 bench pool
-(0.9 % interface cells) the passes cost 7-8 ns per grid cell, against 23 ns when each ran
-over the whole grid. The lists are filled with atomic appends, in no fixed order, but
-each cell's value is computed on its own, so a run is bit-identical run to run.
+(0.9 % interface cells) the free-surface step with them runs 0.66x the plain step, against
+0.53x when each pass ran over the whole grid (``make bench``). The lists are filled with
+atomic appends, in no fixed order, but each cell's value is computed on its own, so a run
+is bit-identical run to run.
 
 Why this method: on voxelised spheres with exact fills it gives the mean curvature to
 0.1 % at R = 4..16 cells with a 5-10 % scatter cell to cell; without the smoothing the
