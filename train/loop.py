@@ -358,10 +358,11 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     if val_seqs and ckpt is not None and val_file.is_file():
         val_scores = read_json(val_file)["ap"]
 
+    scorer = build_model(name, task, **model_kwargs(name, cfg)) if val_seqs else None
+
     def validate(step: int) -> None:
-        if not (val_seqs and where.main):
+        if scorer is None or not where.main:
             return
-        scorer = build_model(name, task, **model_kwargs(name, cfg))
         scorer.load_state_dict({k: v.cpu() for k, v in
                                 (module.state_dict() if averaged is None else averaged).items()})
         val_scores[str(step)] = round(validation_ap(scorer, val_seqs, store), 6)
@@ -420,26 +421,22 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                 writer.add_scalar(f"{phase}/loss", loss_value, done_steps)
                 log.info("%s %s %s step %d/%d loss %.4f (%.0f s)", task, name, phase, done_steps,
                          steps, loss_value, time.time() - start)
+            every, at_end = cfg.optim.snapshot_every, done_steps == steps
+            # (the last weights are a snapshot too when the validation set chooses; scored
+            # before last.pt moves past them, so a resumed run has every score)
+            if phase == "full" and every and (done_steps % every == 0 and not at_end
+                                              or at_end and val_seqs):
+                checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase,
+                           done_steps, at_end, optimizer=False)
+                validate(done_steps)
             if done_steps % cfg.optim.checkpoint_every == 0 and done_steps < steps:
                 checkpoint(last, phase, done_steps, False, carry)
-            every = cfg.optim.snapshot_every
-            if phase == "full" and every:
-                # (the last weights are a snapshot too when the validation set chooses)
-                at_end = done_steps == steps
-                if (done_steps % every == 0 and not at_end) or (at_end and val_seqs):
-                    checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase,
-                               done_steps, at_end, optimizer=False)
-                    validate(done_steps)
         checkpoint(last, phase, steps, True, carry)
         if phase == "crop":
             checkpoint(out_dir / "crop.pt", phase, steps, True)
     if writer is not None:
         writer.close()
     if val_seqs and where.main and cfg.optim.full_steps > 0:  # (not a crop-only run)
-        if str(cfg.optim.full_steps) not in val_scores:  # (resumed past the last snapshot)
-            checkpoint(out_dir / "snapshots" / f"full_{cfg.optim.full_steps:06d}.pt", "full",
-                       cfg.optim.full_steps, True, optimizer=False)
-            validate(cfg.optim.full_steps)
         best = max(sorted(val_scores, key=int), key=lambda k: val_scores[k])  # earliest of ties
         chosen = load_checkpoint(out_dir / "snapshots" / f"full_{int(best):06d}.pt")
         _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None,

@@ -146,16 +146,21 @@ def _cell(c, shape):
 
 
 @ti.func
-def _clear_of_edges(c, s):
-    """Is padded cell c two or more cells from the grid's edge, so that c + o (|o_a| <= 1)
-    is an interior cell, no clamping or wrapping needed?"""
-    return (c[0] >= 2 and c[0] <= s[0] - 3 and c[1] >= 2 and c[1] <= s[1] - 3
-            and c[2] >= 2 and c[2] <= s[2] - 3)
+def _open_around(c, s, flag: ti.template()):
+    """Can the 27-point stencil of padded cell c read its cells directly: c two or more
+    cells from the grid's edge (c + o, |o_a| <= 1, interior: no clamping or wrapping) and
+    no wall among them (no stand-ins)? Else the stencil takes :func:`_stand_in`'s cells."""
+    seen = ti.u8(L.SOLID)
+    if (c[0] >= 2 and c[0] <= s[0] - 3 and c[1] >= 2 and c[1] <= s[1] - 3
+            and c[2] >= 2 and c[2] <= s[2] - 3):
+        seen = ti.u8(0)
+        for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+            seen |= flag[c + ti.Vector([dx, dy, dz])]
+    return (seen & L.SOLID) == 0
 
 
 @ti.func
-def _smoothed(i, flag: ti.template(), phi: ti.template(), smooth: ti.template(),
-              stamp: ti.template(), sid):
+def _smoothed(i, phi: ti.template(), smooth: ti.template(), stamp: ti.template(), sid):
     """S phi at padded cell i (not solid): the smoothed fill where :func:`smooth_fill` wrote
     it this call (stamp sid), else phi (all liquid or all gas around: smoothing would not
     change it)."""
@@ -222,15 +227,11 @@ def smooth_fill(flag: U8, phi: F32, near: I32, count: I32, smooth: F32,
     for t in range(count[1]):
         c = _cell(near[t], s)
         acc = 0.0
-        seen = ti.u8(L.SOLID)  # the neighbours' flags or-ed: is a wall among them?
-        if _clear_of_edges(c, s):  # unrolled, the neighbours read directly
-            seen = ti.u8(0)
+        if _open_around(c, s, flag):  # unrolled, the neighbours read directly
             for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-                j = c + ti.Vector([dx, dy, dz])
-                seen |= flag[j]
-                acc += _weight(dx, dy, dz) * phi[j]
-        if seen & L.SOLID:  # walls mirror the liquid: the loop with stand-ins (the same sum
-            acc = 0.0  # in the same order where no wall is near)
+                acc += _weight(dx, dy, dz) * phi[c + ti.Vector([dx, dy, dz])]
+        else:  # walls mirror the liquid: the loop with stand-ins (the same sum in the same
+            # order where no wall is near)
             for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
                 src, _ = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
                 acc += _weight(dx, dy, dz) * phi[src]
@@ -251,21 +252,16 @@ def normals(flag: U8, phi: F32, near: I32, count: I32, smooth: F32, stamp: I32, 
     for t in range(count[1]):
         c = _cell(near[t], s)
         g = ti.Vector([0.0, 0.0, 0.0])
-        seen = ti.u8(L.SOLID)
-        if _clear_of_edges(c, s):
-            seen = ti.u8(0)
+        if _open_around(c, s, flag):
             for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
                 if ti.static(dx != 0 or dy != 0 or dz != 0):  # the centre's weight is 0
                     o = ti.Vector([dx, dy, dz])
-                    j = c + o
-                    seen |= flag[j]
-                    g += (_weight(dx, dy, dz) / 32.0 * _smoothed(j, flag, phi, smooth, stamp, sid)) * o
-        if seen & L.SOLID:
-            g = ti.Vector([0.0, 0.0, 0.0])
+                    g += (_weight(dx, dy, dz) / 32.0 * _smoothed(c + o, phi, smooth, stamp, sid)) * o
+        else:
             for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
                 o = ti.Vector([dx, dy, dz])
                 src, _ = _stand_in(flag, c[0], c[1], c[2], o, n, periodic)
-                g += (_weight(dx, dy, dz) / 32.0 * _smoothed(src, flag, phi, smooth, stamp, sid)) * o
+                g += (_weight(dx, dy, dz) / 32.0 * _smoothed(src, phi, smooth, stamp, sid)) * o
         norm = g.norm()
         nv = ti.Vector([0.0, 0.0, 0.0])
         if norm > GRAD_MIN:
@@ -287,17 +283,12 @@ def curvatures(flag: U8, cells: I32, count: I32, normal: V3, curv: F32,
     for t in range(count[0]):
         c = _cell(cells[t], s)
         kappa = 0.0
-        seen = ti.u8(L.SOLID)
-        if _clear_of_edges(c, s):
-            seen = ti.u8(0)
+        if _open_around(c, s, flag):
             for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
                 if ti.static(dx != 0 or dy != 0 or dz != 0):
-                    j = c + ti.Vector([dx, dy, dz])
-                    seen |= flag[j]
-                    nv = normal[j]
+                    nv = normal[c + ti.Vector([dx, dy, dz])]
                     kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
-        if seen & L.SOLID:
-            kappa = 0.0
+        else:
             for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
                 src, flip = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
                 nv = normal[src] * flip
@@ -308,7 +299,8 @@ def curvatures(flag: U8, cells: I32, count: I32, normal: V3, curv: F32,
 class Scratch:
     """The passes' working fields for one padded grid shape: the interface and near-cell
     lists (int32, a cell each at most), their lengths and the near stamps (int32 per
-    cell): 12 bytes per cell. Placed with the solver's fields (:meth:`place`)."""
+    cell): 12 bytes per cell, placed by ``fb`` (a ``ti.FieldsBuilder``) beside the solver's
+    fields."""
 
     #: stamps handed out in this process, rising: a stamp left in a reused field by any
     #: earlier call is below every later call's, so no field needs clearing.
@@ -336,9 +328,9 @@ def interface_curvature(flag, phi, normal, curv, scratch: Scratch, periodic: tup
     over the grid (the flags, to list the interface cells); the rest runs over the
     interface cells and their neighbours only (1-3 % of a pour's grid)."""
     sid = Scratch.stamp_id()
-    sc = scratch
-    collect_interface(flag, sc.cells, sc.count, loop3d)
-    mark_near(flag, sc.cells, sc.near, sc.count, sc.stamp, sid, periodic)
-    smooth_fill(flag, phi, sc.near, sc.count, curv, periodic)
-    normals(flag, phi, sc.near, sc.count, curv, sc.stamp, sid, normal, periodic)
-    curvatures(flag, sc.cells, sc.count, normal, curv, periodic)
+    cells, near, count, stamp = scratch.cells, scratch.near, scratch.count, scratch.stamp
+    collect_interface(flag, cells, count, loop3d)
+    mark_near(flag, cells, near, count, stamp, sid, periodic)
+    smooth_fill(flag, phi, near, count, curv, periodic)
+    normals(flag, phi, near, count, curv, stamp, sid, normal, periodic)
+    curvatures(flag, cells, count, normal, curv, periodic)
