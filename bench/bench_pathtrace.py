@@ -40,7 +40,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
-from results_io import record, results_path_from_args  # noqa: E402
+from results_io import record, results_path_from_args, skip  # noqa: E402
 
 from pourgen.records import VISIBLE_LIQUID  # noqa: E402
 from pourgen.render import assets  # noqa: E402
@@ -72,14 +72,14 @@ def import_mitsuba():
     try:
         import mitsuba as mi
     except ImportError:
-        raise SystemExit("bench_pathtrace: needs mitsuba (pip install 'pourgen[pathtrace]')") from None
+        skip("Mitsuba 3 is not installed (make pathtrace installs it)")
     for variant in ("llvm_ad_rgb", "scalar_rgb"):
         try:
             mi.set_variant(variant)
             return mi, variant
         except Exception as exc:  # drjit raises plain exceptions when LLVM cannot load
             reason = exc
-    raise SystemExit(f"bench_pathtrace: no Mitsuba variant runs here: {reason}")
+    skip(f"no Mitsuba variant runs here: {reason}")
 
 
 def _write_ply(path: Path, vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None = None) -> str:
