@@ -143,7 +143,9 @@ class RenderConfig:
     total_sequences: int = setting(0, doc="if > 0: this many sequences spread evenly over the "
                                    "simulations, instead of renders_per_sim each", lo=0)
     negative_share: float = setting(0.5, doc="share of sequences rendered without liquid", lo=0.0, hi=1.0)
-    viewpoints: str = setting("all", doc="viewpoint subset", choices=("all", "paper"))
+    viewpoints: str = setting("all", doc="viewpoint subset: all 48, the paper's 6, the 24 level with "
+                              "the target (12 degree pitch) or the 24 high (35 degrees)",
+                              choices=("all", "paper", "level", "high"))
     frame_stride: int = setting(1, doc="render every n-th simulation frame", lo=1)
     # render variables (pourgen.render.variables.VARIABLES): unset, drawn from the paper's space
     viewpoint: Any = variable(doc="viewpoint index 0-47 (`pourgen variants --render-space`)")

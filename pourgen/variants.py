@@ -134,6 +134,17 @@ VIEWPOINTS: tuple[Viewpoint, ...] = tuple(
 )
 
 
+#: named viewpoint subsets (``[render] viewpoints``): "level" is the low pitch, the camera
+#: about level with the target's rim as in the paper's experiments, where the liquid in
+#: the target is hidden once poured; "high" the 35 degree pitch that looks into it
+VIEWPOINT_SUBSETS: dict[str, tuple[int, ...]] = {
+    "all": tuple(v.index for v in VIEWPOINTS),
+    "paper": PAPER_VIEWPOINTS,
+    "level": tuple(v.index for v in VIEWPOINTS if v.pitch == "low"),
+    "high": tuple(v.index for v in VIEWPOINTS if v.pitch == "high"),
+}
+
+
 def render_space_size(with_negatives: bool = True) -> int:
     """Number of distinct renders per simulation (the paper: 82,944; 165,888 with negatives)."""
     n = (

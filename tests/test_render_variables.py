@@ -34,6 +34,12 @@ def test_unset_variables_are_the_papers_space_and_every_variable_is_a_config_key
     assert all(0.0 <= v.environment_rotation_deg <= 360.0 and abs(v.exposure_ev) <= 0.7 for v in drawn)
     paper = draws(RenderConfig(viewpoints="paper"), 100)
     assert {v.viewpoint for v in paper} == set(space.PAPER_VIEWPOINTS)
+    # the paper's camera: level with the target (the 12 degree pitch), and its complement
+    level = draws(RenderConfig(viewpoints="level"), 300)
+    high = draws(RenderConfig(viewpoints="high"), 300)
+    assert {space.VIEWPOINTS[v.viewpoint].pitch_deg for v in level} == {12.0}
+    assert {space.VIEWPOINTS[v.viewpoint].pitch_deg for v in high} == {35.0}
+    assert len({v.viewpoint for v in level}) == len({v.viewpoint for v in high}) == 24
 
 
 def test_fixed_list_and_range_values_and_the_others_unchanged():

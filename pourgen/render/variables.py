@@ -267,14 +267,15 @@ def _pick(spec: dict[str, Any], u: float, numeric: str | None) -> Any:
 def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.0, viewpoints: str = "all",
                             specs: dict[str, dict[str, Any] | None] | None = None) -> RenderVariables:
     """Draw one sequence's variables: uniform over each factor of the paper's space; a
-    negative (no liquid) with probability ``negative_share``; ``viewpoints`` "all" (48)
-    or "paper" (6); then each variable that ``specs`` (name -> :func:`resolve_spec`'d
+    negative (no liquid) with probability ``negative_share``; ``viewpoints`` a subset of
+    :data:`pourgen.variants.VIEWPOINT_SUBSETS` ("all" 48, "paper" 6, "level" or "high" 24
+    each); then each variable that ``specs`` (name -> :func:`resolve_spec`'d
     spec) sets, or that has a default spec, takes its value from that spec."""
     if not 0.0 <= negative_share <= 1.0:
         raise UserError(f"negative share {negative_share} must lie in [0, 1]")
-    if viewpoints not in ("all", "paper"):
-        raise UserError(f"viewpoints {viewpoints!r} must be 'all' or 'paper'")
-    pool = range(len(space.VIEWPOINTS)) if viewpoints == "all" else space.PAPER_VIEWPOINTS
+    if viewpoints not in space.VIEWPOINT_SUBSETS:
+        raise UserError(f"viewpoints {viewpoints!r} must be one of {', '.join(space.VIEWPOINT_SUBSETS)}")
+    pool = space.VIEWPOINT_SUBSETS[viewpoints]
     negative = bool(rng.random() < negative_share)
     viewpoint = int(pool[int(rng.integers(len(pool)))])
     video = int(rng.integers(space.BACKGROUND_VIDEOS))
