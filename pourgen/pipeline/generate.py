@@ -6,7 +6,8 @@ Both run their plan (:mod:`pourgen.pipeline.plan`) through the same executors, i
 same dataset: complete records are skipped, incomplete ones are replaced, interrupted
 simulations resume from their checkpoints, and the index is reconciled with the records
 on disk. ``pourgen render`` into a folder it made before extends its index with the new
-simulations' sequences (the same seed and render config, or it refuses).
+simulations' sequences (the same seed and render config, or it refuses). One process
+writes a folder at a time (:mod:`pourgen.pipeline.lock`): a second is refused in one line.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pourgen import __version__
 from pourgen.config import DatasetConfig, RenderConfig, from_mapping, to_dict
 from pourgen.errors import DiskFull, UserError
 from pourgen.pipeline.executors import Failure, make_executor
+from pourgen.pipeline.lock import DatasetLock
 from pourgen.pipeline.plan import Job, is_done, plan_jobs, plan_renders, sims_from_records
 from pourgen.records import DATASET_NAME, DatasetIndex, read_json, read_meta, write_json
 
@@ -95,11 +97,12 @@ def generate_dataset(config: DatasetConfig, dataset_dir: Path, executor: str = "
     jobs = plan_jobs(config)
     if config.sim.from_dataset and Path(config.sim.from_dataset).resolve() == dataset_dir.resolve():
         raise UserError(f"sim.from is the output folder {dataset_dir}: write the new dataset elsewhere")
-    _check_same(dataset_dir, _earlier(dataset_dir), to_dict(config), _canonical_dataset)
     info = {"config": to_dict(config)}
     if config.sim.from_dataset:
         info["sims_from"] = config.sim.from_dataset
-    return _run_plan(dataset_dir, jobs, info, executor, address, workers, retries, progress)
+    with DatasetLock(dataset_dir, "pourgen generate"):
+        _check_same(dataset_dir, _earlier(dataset_dir), to_dict(config), _canonical_dataset)
+        return _run_plan(dataset_dir, jobs, info, executor, address, workers, retries, progress)
 
 
 def render_dataset(sim_dirs: list[Path], dataset_dir: Path, render: RenderConfig, seed: int = 0,
@@ -113,11 +116,12 @@ def render_dataset(sim_dirs: list[Path], dataset_dir: Path, render: RenderConfig
     sources = sims_from_records(sim_dirs)
     jobs = plan_renders(seed, render, sources)
     config = {"name": "render", "seed": seed, "render": to_dict(render)}
-    earlier = _earlier(dataset_dir)
-    _check_same(dataset_dir, earlier, config, _canonical_render)
-    sims = sorted({*(earlier or {}).get("sims", []), *(s.sim_dir for s in sources)})
-    return _run_plan(dataset_dir, jobs, {"config": config, "sims": sims}, executor, address, workers, retries,
-                     progress)
+    with DatasetLock(dataset_dir, "pourgen render"):
+        earlier = _earlier(dataset_dir)
+        _check_same(dataset_dir, earlier, config, _canonical_render)
+        sims = sorted({*(earlier or {}).get("sims", []), *(s.sim_dir for s in sources)})
+        return _run_plan(dataset_dir, jobs, {"config": config, "sims": sims}, executor, address, workers,
+                         retries, progress)
 
 
 def _run_plan(dataset_dir: Path, jobs: list[Job], info: dict, executor: str, address: str | None,
