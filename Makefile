@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 TORCH := torch==2.13.0
 
-.PHONY: setup demo test bench lint clean assets pathtrace
+.PHONY: setup demo test bench lint clean assets pathtrace browser
 
 setup: $(STAMP)
 
@@ -20,8 +20,19 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(BIN)/python -m pourgen.demo
 
-test: setup
+test: setup browser
 	$(BIN)/python -m pytest -q tests
+
+# Debian's chromium, for the dataset report's headless-browser test (tests/pipeline/test_report.py,
+# which skips in one line without a browser). Installed where apt-get runs as root; never fails.
+browser:
+	@command -v chromium >/dev/null || command -v chromium-browser >/dev/null || \
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  echo "installing chromium (apt-get) for the report's browser test"; \
+	  { apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1 || \
+	    { apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1; }; } || \
+	  echo "make browser: apt-get could not install chromium: the report's browser test will skip"; \
+	else echo "make browser: no chromium (apt-get install chromium as root): the report's browser test will skip"; fi
 
 bench: setup
 	$(BIN)/python bench/run_all.py

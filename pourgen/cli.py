@@ -263,6 +263,16 @@ def dataset_stats(dataset_dir, thumbnails) -> None:
     click.echo(json.dumps(result, indent=2))
 
 
+@dataset.command("report")
+@click.argument("dataset_dir", metavar="DIR")
+@click.option("-o", "--out", "out_dir", default=None, help="Folder for the page and its images (default DIR/report).")
+def dataset_report(dataset_dir, out_dir) -> None:
+    """A static HTML page of a dataset: counts, config, a row per simulation and per
+    sequence (thumbnails, preview clip), the render variables drawn. Prints its path."""
+    write_report = stage("pourgen.pipeline.report", "write_report")
+    click.echo(write_report(_dir(dataset_dir), _dir(out_dir) if out_dir else None))
+
+
 @cli.command()
 @click.option("--dataset", "dataset_dir", required=True, help="Dataset folder (with index.jsonl).")
 @click.option("--model", type=click.Choice(["cnn", "mfcnn", "lstm"]), required=True)

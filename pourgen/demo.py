@@ -1,7 +1,8 @@
 """`make demo`: the main job on the small embedded default.
 
 Generates the dataset of ``scenes/demo.toml`` (simulate, render, index), then trains and
-compares the three networks briefly on it, and prints where to look.
+compares the three networks briefly on it, and prints where to look; the last line is the
+dataset's report (``pourgen dataset report``), a page to open in a browser.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ def main() -> None:
     dataset = OUT / "dataset"
     _run("generate", str(ROOT / "scenes" / "demo.toml"), "-o", str(dataset))
     _run("dataset", "stats", str(dataset))
+    _run("dataset", "report", str(dataset))
     from pourgen.cli import stage
 
     compare = stage("train.compare", "run_comparison")
@@ -40,6 +42,7 @@ def main() -> None:
     print(f"  {dataset}/renders/*/preview.mp4   rgb beside labels")
     print(f"  {dataset}/thumbnails.png           a thumbnail grid of the dataset")
     print(f"  {OUT}/train/                      PR curves, qualitative figure, metrics.json")
+    print(f"and open the dataset's report in a browser:\n  {dataset / 'report' / 'index.html'}")
 
 
 if __name__ == "__main__":

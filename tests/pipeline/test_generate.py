@@ -13,43 +13,11 @@ import time
 from pathlib import Path
 
 import pytest
+from tiny_dataset import generate, tiny_config  # tests/pipeline; the `reference` fixture is in conftest.py
 
 ROOT = Path(__file__).resolve().parents[2]
 
 pytestmark = pytest.mark.slow
-
-TINY = """
-name = "tiny"
-seed = 5
-variants = ["cup-bowl-f60-slow"]
-[sim]
-preset = "test"
-duration_s = 0.4
-fps = 10
-checkpoint_every = 2
-[render]
-width = 96
-height = 72
-renders_per_sim = 3
-negative_share = 0.34
-viewpoints = "paper"
-frame_stride = 1
-"""
-
-
-def tiny_config(tmp_path: Path, text: str = TINY) -> Path:
-    path = tmp_path / "tiny.toml"
-    path.write_text(text)
-    return path
-
-
-def generate(config: Path, out: Path, *extra: str, env: dict | None = None, wait: bool = True):
-    cmd = [sys.executable, "-m", "pourgen", "generate", str(config), "-o", str(out), "--workers", "2", *extra]
-    full_env = {**os.environ, **(env or {})}
-    if not wait:
-        return subprocess.Popen(cmd, env=full_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                start_new_session=True)
-    return subprocess.run(cmd, env=full_env, capture_output=True, text=True, timeout=900)
 
 
 def tree(folder: Path) -> dict[str, bytes]:
@@ -66,16 +34,6 @@ def tree(folder: Path) -> dict[str, bytes]:
         if p.name == "meta.json":
             data = json.dumps(comparable_meta(json.loads(data)), sort_keys=True).encode()
         out[rel.as_posix()] = data
-    return out
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
-    """One uninterrupted run of the tiny dataset."""
-    tmp = tmp_path_factory.mktemp("reference")
-    out = tmp / "ds"
-    result = generate(tiny_config(tmp), out)
-    assert result.returncode == 0, result.stdout + result.stderr
     return out
 
 
