@@ -57,6 +57,10 @@ LEVEL = 0.5
 WALL_SHARE = 0.4  # solid cells take this share of their liquid neighbours' fill
 FULL = 0.999  # a cell this full is bulk liquid (the solver's fluid cells read 1)
 MIN_THIN_FILL = 0.05  # thinner liquid is left to the blurred field (mist; no hair-thin tubes)
+#: cells of the grid kept around the liquid: more than the surface's steps reach from it
+#: (the wall share 1, the blur's 3 at sigma 0.7, the box's 1), so cropping to it changes
+#: no value the level set is taken from
+CROP_MARGIN = 8
 _CROSS = ndimage.generate_binary_structure(3, 1)
 _CUBE = np.ones((3, 3, 3), dtype=bool)
 _OFFSETS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=np.int64) - 1  # (26, 3)
@@ -226,22 +230,34 @@ def liquid_surface(
     sigma_cells: float = 0.7,
     upsample: int = 2,
     taubin_iterations: int = 20,
+    crop_margin: int | None = CROP_MARGIN,
 ) -> trimesh.Trimesh:
     """The free surface as a closed triangle mesh in world metres (0 faces when dry).
 
     fill: (nx, ny, nz) fill fraction in [0, 1]; cell (i, j, k) is centred at
     origin_m + ((i, j, k) + 0.5) * dx_m. solid: optional (nx, ny, nz) bool obstacle cells.
     upsample: 1 or 2, the marching-cubes sampling per cell. Liquid touching the domain's
-    faces is closed there (the field is padded with gas).
+    faces is closed there (the field is padded with gas). crop_margin: the cells kept
+    around the liquid's box (the same mesh as the whole grid's, at a fraction of the
+    work); None works on the whole grid.
     """
     if upsample not in (1, 2):
         raise ValueError("upsample must be 1 or 2")
     empty = trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
-    raw = np.pad(np.asarray(fill, dtype=np.float64), 1)
+    fill = np.asarray(fill)
+    wet = np.nonzero(fill > 0)
+    if not len(wet[0]):
+        return empty
+    # every step below reaches a few cells from the liquid: work on the box around it
+    # (CROP_MARGIN cells of gas and walls all round), its corner at ``at`` (padded index)
+    margin = max(fill.shape) if crop_margin is None else int(crop_margin)
+    at = np.maximum(np.array([a.min() for a in wet]) - margin, 0)
+    crop = tuple(slice(a, min(b.max() + margin + 1, n)) for a, b, n in zip(at, wet, fill.shape))
+    raw = np.pad(np.asarray(fill[crop], dtype=np.float64), 1)
     thin = thin_liquid(raw)
     f = raw
     if solid is not None:
-        f = extend_into_solid(f, np.pad(np.asarray(solid, dtype=bool), 1))
+        f = extend_into_solid(f, np.pad(np.asarray(solid, dtype=bool)[crop], 1))
     f = np.where(thin, 0.0, f)  # thin liquid is drawn by its skeleton (thin_field)
     if f.max() < LEVEL and not thin.any():
         return empty
@@ -255,6 +271,7 @@ def liquid_surface(
     hi = np.minimum(np.array([a.max() for a in near]) + 2, f.shape)
     box = tuple(slice(l, h) for l, h in zip(lo, hi))
     f, thin, raw = f[box], thin[box], raw[box]
+    lo = lo + at  # the box's corner in the whole grid's padded index
     if upsample == 2:
         f = _midpoints(f)
     tubes = thin_field(raw, thin, upsample) if thin.any() else np.zeros_like(f)

@@ -171,3 +171,25 @@ def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
     assert sums["flight"][1] > 0 and sums["target"][1] > 0
     for name, (mesh_sum, solver_sum) in sums.items():
         assert mesh_sum == pytest.approx(solver_sum, rel=0.1), name
+
+
+@pytest.mark.parametrize("at_face", [False, True])
+def test_cropping_to_the_liquid_changes_no_vertex(at_face):
+    """The surface taken on the box around the liquid (the default) is the whole grid's,
+    bit for bit: a drop resting on a wall, a one-cell stream of partly filled cells and a
+    droplet, away from the grid's faces (the box a fifth of the grid), or with liquid
+    touching a face too."""
+    shape = (60, 50, 70)
+    fill = _sphere_fill(shape, ORIGIN + [0.11, 0.1, 0.17], 0.025)
+    fill[30, 25, 25:33] = 0.35  # a stream a cell thick
+    fill[21, 20, 33] = 0.6  # a droplet
+    if at_face:
+        fill[0:4, 0:5, 60:64] = 1.0  # liquid against the grid's faces
+    solid = np.zeros(shape, dtype=bool)
+    solid[15:40, 15:40, 20:23] = True
+    fill[solid] = 0.0
+    whole = liquid_surface(fill, ORIGIN, DX, solid=solid, crop_margin=None)
+    cropped = liquid_surface(fill, ORIGIN, DX, solid=solid)
+    assert len(whole.faces) > 1000
+    assert np.array_equal(whole.vertices, cropped.vertices)
+    assert np.array_equal(whole.faces, cropped.faces)
