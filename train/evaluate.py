@@ -34,9 +34,10 @@ import torch
 
 from pourgen.errors import UserError
 from pourgen.records import write_json
+from train.checkpoint import load_checkpoint
 from train.config import config_from_dict
 from train.data import FrameStore, Sequence, read_sequences, target_prior
-from train.loop import load_checkpoint, model_from_checkpoint
+from train.loop import model_from_checkpoint
 from train.metrics import SlackPR
 from train.models import MODELS
 from train.plots import QualitativeRow, plot_pr, plot_qualitative, tracking_image

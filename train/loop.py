@@ -17,7 +17,8 @@ training split's positive pixel rate) unless set. With ``optim.average``, checkp
 hold an exponential moving average of the weights (what evaluation and the lstm's
 initialisation read; the trained weights ride along for resuming). Checkpoints (``last.pt`` every
 ``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
-config, the split, the phase and the iteration (and the lstm's carried state), and
+config, the split, the phase and the iteration (and the lstm's carried state), as
+tensors and plain data that load without running code (:mod:`train.checkpoint`), and
 resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i). With
 ``optim.snapshot_every``, the full phase also keeps its weights every that many
 iterations as ``OUT/snapshots/full_<step>.pt``, for the curve of test AP over training.
@@ -32,7 +33,6 @@ model is wrapped in DistributedDataParallel and only rank 0 writes.
 
 from __future__ import annotations
 
-import io
 import logging
 import os
 import time
@@ -47,7 +47,9 @@ from torch.utils.data import DataLoader
 
 from pourgen import __version__
 from pourgen.errors import UserError
-from pourgen.records import atomic_write_bytes, read_json, write_json
+from pourgen.records import read_json, write_json
+from train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
+from train.checkpoint import save_checkpoint as _save
 from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
 from train.data import (
     ClipDataset,
@@ -63,7 +65,6 @@ from train.models import MODELS, build_model
 
 log = logging.getLogger("train")
 
-CHECKPOINT_FORMAT = 1
 # a resumed run may change only how long it trains
 RESUMABLE_CHANGES = ("optim.crop_steps", "optim.full_steps", "optim.log_every", "optim.init_from",
                      "optim.checkpoint_every", "optim.snapshot_every", "data.workers", "device",
@@ -119,27 +120,6 @@ def model_from_checkpoint(ckpt: Mapping[str, Any]) -> nn.Module:
     model = build_model(ckpt["model"], ckpt["task"], **model_kwargs(ckpt["model"], cfg))
     model.load_state_dict(ckpt["state_dict"])
     return model.eval()
-
-
-def load_checkpoint(path: Path) -> dict[str, Any]:
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"checkpoint not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # a truncated or foreign file
-        raise UserError(f"cannot read checkpoint {path}: {exc}") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{path} is not a pourgen training checkpoint")
-    return ckpt
-
-
-def _save(path: Path, ckpt: dict[str, Any]) -> None:
-    """Write a checkpoint whole or not at all (fsynced, renamed): a crash or a full disk
-    leaves the previous ``last.pt`` readable for resuming."""
-    buf = io.BytesIO()
-    torch.save(ckpt, buf)
-    atomic_write_bytes(path, buf.getvalue())
 
 
 Carry = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]  # ((h, c), previous prediction)
@@ -340,7 +320,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                       "test": [s.render_id for s in test_seqs],
                       "val": [s.render_id for s in val_seqs]},
             "pos_weight": pos_weight, "positive_rate": positive_rate,
-            "version": __version__, "torch": torch.__version__, "init_from": init_from or None}
+            "version": __version__, "torch": str(torch.__version__), "init_from": init_from or None}
 
     def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carries | None = None,
                    optimizer: bool = True) -> None:
