@@ -47,6 +47,7 @@ STRIP_FRAMES = 6  # rgb frames per thumbnail strip, evenly spaced over the seque
 STRIP_WIDTH_PX = 120  # width of one frame in a strip
 HISTOGRAM_BINS = 10
 MAX_BARS = 12  # a variable with more distinct values is shown as a histogram (numbers) or its top values
+PRELOAD_MAX = 200  # up to this many sequences the page preloads each clip's first frame
 # A file that does not load says so in the browser's console (where a test looks).
 ON_ERROR = "console.error('pourgen report: cannot load ' + this.getAttribute('src'))"
 ROW_VARIABLES = ("viewpoint", "environment", "table", "ior", "reflectivity", "exposure_ev")
@@ -201,6 +202,7 @@ def _sim_table(sims: list[SimulationRecord]) -> str:
 def _render_table(out_dir: Path, renders: list[tuple[dict, RenderRecord]], strips: dict[str, str]) -> str:
     head = ("sequence", "simulation", "negative", "variables", "frames", "frames, evenly spaced", "preview")
     out = ['<table id="sequences"><tr>' + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"]
+    preload = "metadata" if len(renders) <= PRELOAD_MAX else "none"  # a browser opens every clip it preloads
     for entry, record in renders:
         meta = record.meta
         variables = meta.get("variables", {})
@@ -210,7 +212,8 @@ def _render_table(out_dir: Path, renders: list[tuple[dict, RenderRecord]], strip
         clip = "–"
         if preview.is_file():
             src = Path(os.path.relpath(preview, out_dir)).as_posix()
-            clip = f'<video src="{_e(src)}" controls muted loop preload="metadata" onerror="{ON_ERROR}"></video>'
+            clip = (f'<video src="{_e(src)}" controls muted loop preload="{preload}" '
+                    f'onerror="{ON_ERROR}"></video>')
         strip = f'<img src="{_e(strips[rid])}" alt="frames of {_e(rid)}" onerror="{ON_ERROR}">'
         out.append(f'<tr id="render-{_e(rid)}" class="sequence"><td><code>{_e(rid)}</code></td>'
                    f'<td><a href="#sim-{_e(entry["sim_id"])}">{_e(entry["sim_id"])}</a></td>'
