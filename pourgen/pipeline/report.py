@@ -44,7 +44,7 @@ from pourgen.records import (
 
 REPORT_DIR = "report"
 STRIP_FRAMES = 6  # rgb frames per thumbnail strip, evenly spaced over the sequence
-STRIP_WIDTH_PX = 120  # width of one frame in a strip
+STRIP_WIDTH_PX = 100  # width of one frame in a strip
 HISTOGRAM_BINS = 10
 MAX_BARS = 12  # a variable with more distinct values is shown as a histogram (numbers) or its top values
 PRELOAD_MAX = 200  # up to this many sequences the page preloads each clip's first frame
@@ -59,7 +59,7 @@ table { border-collapse: collapse; } td, th { border: 1px solid #ccc; padding: 3
 th { background: #f2f2f2; text-align: left; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
 pre { background: #f7f7f7; padding: 0.6em; max-height: 24em; overflow: auto; }
 .dists { display: flex; flex-wrap: wrap; gap: 1em; } .dist { border: 1px solid #ddd; padding: 0.4em; }
-.dist h3 { font-size: 1em; margin: 0 0 0.3em; } video { display: block; max-width: 420px; }
+.dist h3 { font-size: 1em; margin: 0 0 0.3em; } video { display: block; max-width: 360px; }
 td.vars { font-size: 0.85em; min-width: 9em; }
 """
 
