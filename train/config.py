@@ -40,6 +40,12 @@ class DataConfig:
                                   "out to choose the weights by: final.pt is then the snapshot "
                                   "(optim.snapshot_every) with the highest AP on them, slack 0 "
                                   "(0 = the last weights)", lo=0.0, hi=0.9)
+    val_sims: tuple[str, ...] = setting((), doc="simulations (ids or shell patterns) held out to "
+                                        "choose by, fixed: with data.test_sims they replace the "
+                                        "seeded split (every seed then trains on the same pours)")
+    test_sims: tuple[str, ...] = setting((), doc="simulations (ids or shell patterns) sealed for the "
+                                         "final test (python -m train.compare --final); empty = "
+                                         "drawn by the seed with data.test_fraction")
     workers: int = setting(2, doc="DataLoader worker processes (0 = decode in the loop)", lo=0)
 
     def __post_init__(self) -> None:
@@ -56,6 +62,9 @@ class ModelConfig:
     fc_channels: int = setting(128, doc="width of the 1x1 layers and of the LSTM", lo=1)
     kernel_size: int = setting(3, doc="trunk convolution kernel size (odd)", lo=1)
     frames: int = setting(32, doc="mfcnn input frames (32 in the paper)", lo=1)
+    window_s: float = setting(0.0, doc="mfcnn window in seconds of the sequence, converted to "
+                              "model.frames with the dataset's frame rate (fps / frame_stride; "
+                              "the paper's 32 frames at 30 fps = 1.07 s); 0 = model.frames", lo=0.0)
     rec_channels: tuple[int, ...] = setting((16, 32, 32), doc="lstm prediction-branch widths (3)", lo=1)
     pooled_layers: int = setting(0, doc="trunk layers followed by a 2x2 max-pool, the first ones "
                                  "(0 = every layer, the paper's; fewer keep a finer output grid "
@@ -75,6 +84,10 @@ class OptimConfig:
     batch: int = setting(4, doc="clips per full-image batch", lo=1)
     unroll: int = setting(32, doc="lstm frames per iteration and lane, the gradient's reach; the "
                           "state runs on over whole sequences (32 / 180 in the paper)", lo=1)
+    unroll_s: float = setting(0.0, doc="lstm unroll (the gradient's reach) in seconds of the "
+                              "sequence, converted to optim.unroll with the dataset's frame rate "
+                              "(the paper's 32 / 180 frames at 30 fps = 1.07 / 6 s); 0 = optim.unroll",
+                              lo=0.0)
     streams: int = setting(0, doc="lstm: training sequences played side by side, optim.batch of them "
                            "trained per iteration in turn (0 = optim.batch; a multiple of it)", lo=0)
     pos_weight: float = setting(0.0, doc="weight of liquid pixels in the loss (0 = (1-p)/p from "
@@ -164,6 +177,30 @@ def load_train_config(config: Path | str | Mapping[str, Any] | None, task: str,
     if not cfg.model.conv_channels:
         cfg = replace(cfg, model=replace(cfg.model, conv_channels=TASKS[task].default_channels))
     return cfg
+
+
+def frames_of(seconds: float, fps: float) -> int:
+    """The whole number of frames (at least 1) nearest ``seconds`` at ``fps`` frames/s."""
+    return max(1, int(round(seconds * fps)))
+
+
+def resolve_time_spans(cfg: TrainConfig, fps: float | None) -> TrainConfig:
+    """``cfg`` with ``model.window_s`` and ``optim.unroll_s`` (when set) converted to
+    ``model.frames`` and ``optim.unroll`` at the sequences' ``fps`` (the simulation's
+    frame rate over the render's frame_stride): a span in seconds means the same time
+    of the pour whatever the stride. A UserError when seconds are asked for and the
+    dataset does not say its frame rate."""
+    m, o = cfg.model, cfg.optim
+    if not (m.window_s or o.unroll_s):
+        return cfg
+    if not fps:
+        raise UserError("model.window_s / optim.unroll_s need the sequences' frame rate, which the "
+                        "dataset's render records do not give (set model.frames / optim.unroll)")
+    if m.window_s:
+        m = replace(m, frames=frames_of(m.window_s, fps))
+    if o.unroll_s:
+        o = replace(o, unroll=frames_of(o.unroll_s, fps))
+    return replace(cfg, model=m, optim=o)
 
 
 def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:

@@ -7,7 +7,10 @@ Two tasks, as in the paper:
   [-0.5, 0.5]) in, visible liquid (labels A == 3) out;
 - ``tracking``: the segmented image in, 4 one-hot channels from labels A (pourer
   visible, target visible, liquid visible, background), all liquid out, visible or
-  hidden (labels B > 0). Labels are resized with nearest neighbour only.
+  hidden (labels B > 0). Labels are shrunk by area (:func:`shrink_labels`): a pixel
+  of the smaller grid is liquid (pourer, target) where at least half of its area is,
+  and its visible class is the one covering most of it; nearest neighbour, which picks
+  one source pixel of each block, turned a stream a few pixels wide into speckle.
 
 Frames are decoded once into a memory-mapped cache (:class:`FrameStore`). The cnn and
 mfcnn train on clips of 1 or ``frames`` frames (:class:`ClipDataset`), optionally
@@ -68,6 +71,24 @@ def read_sequences(dataset_dir: Path) -> list[Sequence]:
     return sorted(seqs, key=lambda s: s.render_id)
 
 
+def sequence_fps(seqs: list[Sequence]) -> float | None:
+    """Frames per second of the sequences (their render records' ``fps``: the
+    simulation's over the frame stride), None if a record does not say. A UserError if
+    two sequences differ (a time span in frames would then mean two durations)."""
+    from pourgen.records import read_json
+
+    rates = set()
+    for s in seqs:
+        meta = s.path / "meta.json"
+        fps = read_json(meta).get("fps") if meta.is_file() else None
+        if fps is None:
+            return None
+        rates.add(round(float(fps), 6))
+    if len(rates) > 1:
+        raise UserError(f"the dataset's sequences run at different frame rates ({sorted(rates)} fps)")
+    return rates.pop() if rates else None
+
+
 def split_sequences(seqs: list[Sequence], test_fraction: float, by: str,
                     seed: int) -> tuple[list[Sequence], list[Sequence]]:
     """(train, test): held-out whole sequences, or whole simulations when ``by="sim"``.
@@ -99,6 +120,36 @@ def split_sequences(seqs: list[Sequence], test_fraction: float, by: str,
     return train, test
 
 
+def fixed_split(seqs: list[Sequence], val_sims: tuple[str, ...], test_sims: tuple[str, ...]
+                ) -> tuple[list[Sequence], list[Sequence], list[Sequence]]:
+    """(train, validation, test) by simulation, as a config fixes it: the sequences of
+    the simulations ``val_sims`` and ``test_sims`` name (ids or shell patterns such as
+    ``"cup-*-slow"``), the rest for training. A name that matches no simulation, or a
+    simulation on two sides, is a UserError: a sealed test set cannot be guessed at."""
+    from fnmatch import fnmatchcase
+
+    sims = sorted({s.sim_id for s in seqs})
+
+    def side(names: tuple[str, ...], what: str) -> set[str]:
+        chosen: set[str] = set()
+        for name in names:
+            hit = {sim for sim in sims if fnmatchcase(sim, name)}
+            if not hit:
+                raise UserError(f"data.{what} names {name!r}, which matches none of the dataset's "
+                                f"{len(sims)} simulations")
+            chosen |= hit
+        return chosen
+
+    val, test = side(val_sims, "val_sims"), side(test_sims, "test_sims")
+    both = val & test
+    if both:
+        raise UserError(f"simulation {sorted(both)[0]} is named in both data.val_sims and data.test_sims")
+    train = [s for s in seqs if s.sim_id not in val | test]
+    if not train:
+        raise UserError("data.val_sims and data.test_sims leave no simulation to train on")
+    return (train, [s for s in seqs if s.sim_id in val], [s for s in seqs if s.sim_id in test])
+
+
 def _read(path: Path, flags: int) -> np.ndarray:
     img = cv2.imread(str(path), flags)
     if img is None:
@@ -106,14 +157,33 @@ def _read(path: Path, flags: int) -> np.ndarray:
     return img
 
 
+def shrink_labels(lab: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """RGBA labels (H, W, 4) uint8 at ``size`` = (W, H): each of R, G, B (pourer, target,
+    liquid; > 0 where present) is set (255) where it covers at least half of the new
+    pixel's area, and A (the visible class) is the class covering most of it (the lower
+    class value on a tie). Growing, nearest neighbour (every new pixel lies in one old)."""
+    if (lab.shape[1], lab.shape[0]) == tuple(size):
+        return lab
+    if size[0] > lab.shape[1] or size[1] > lab.shape[0]:
+        return cv2.resize(lab, tuple(size), interpolation=cv2.INTER_NEAREST)
+    out = np.empty((size[1], size[0], 4), np.uint8)
+    for c in range(3):
+        share = cv2.resize((lab[..., c] > 0).astype(np.float32), tuple(size), interpolation=cv2.INTER_AREA)
+        out[..., c] = np.where(share >= 0.5 - 1e-6, 255, 0)
+    classes = np.unique(lab[..., 3])
+    shares = np.stack([cv2.resize((lab[..., 3] == v).astype(np.float32), tuple(size),
+                                  interpolation=cv2.INTER_AREA) for v in classes])
+    out[..., 3] = classes[np.argmax(shares, axis=0)]
+    return out
+
+
 def read_labels(seq: Sequence, frame: int, size: tuple[int, int]) -> np.ndarray:
-    """Label PNG as (H, W, 4) uint8 in RGBA order, resized to ``size`` = (W, H) nearest."""
+    """Label PNG as (H, W, 4) uint8 in RGBA order, shrunk to ``size`` = (W, H) by area
+    (:func:`shrink_labels`)."""
     lab = _read(seq.frame_path("labels", frame), cv2.IMREAD_UNCHANGED)
     if lab.ndim != 3 or lab.shape[2] != 4:
         raise UserError(f"{seq.frame_path('labels', frame)}: labels must be RGBA, got {lab.shape}")
-    if (lab.shape[1], lab.shape[0]) != tuple(size):
-        lab = cv2.resize(lab, tuple(size), interpolation=cv2.INTER_NEAREST)
-    return lab[..., [2, 1, 0, 3]]  # cv2 decodes BGRA
+    return shrink_labels(lab[..., [2, 1, 0, 3]], size)  # cv2 decodes BGRA
 
 
 def read_rgb(seq: Sequence, frame: int, size: tuple[int, int]) -> np.ndarray:
@@ -173,7 +243,8 @@ class FrameStore:
     @classmethod
     def for_dataset(cls, dataset_dir: Path, task: str, size: tuple[int, int],
                     threads: int = 2) -> "FrameStore":
-        folder = Path(dataset_dir) / ".cache" / "train" / f"{task}-{size[0]}x{size[1]}"
+        # ("area": labels shrunk by area; caches of the nearest-neighbour labels are left alone)
+        folder = Path(dataset_dir) / ".cache" / "train" / f"{task}-{size[0]}x{size[1]}-area"
         return cls(task, size, folder, threads)
 
     def __getstate__(self) -> dict:

@@ -50,13 +50,15 @@ from pourgen.errors import UserError
 from pourgen.records import read_json, write_json
 from train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
 from train.checkpoint import save_checkpoint as _save
-from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config
+from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config, resolve_time_spans
 from train.data import (
     ClipDataset,
     FrameStore,
     IndexRange,
     SequenceStreams,
+    fixed_split,
     read_sequences,
+    sequence_fps,
     split_sequences,
     target_prior,
     worker_init,
@@ -204,16 +206,20 @@ def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> li
 
 def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_dir: Path,
           model: str, task: str, overrides: Mapping[str, Any] | list[str] | None = None,
-          resume: bool = False) -> Path:
+          resume: bool = False, label: str = "") -> Path:
     """Train network ``model`` on ``task`` over ``dataset_dir``; returns ``OUT/final.pt``.
 
-    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys.
-    With ``resume``, continues from ``OUT/last.pt`` (a finished run returns at once);
-    without it, an ``out_dir`` that already holds a run is an error.
+    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys;
+    time spans in seconds (``model.window_s``, ``optim.unroll_s``) are converted to
+    frames at the dataset's frame rate. With ``resume``, continues from ``OUT/last.pt``
+    (a finished run returns at once); without it, an ``out_dir`` that already holds a
+    run is an error. ``label``: the name the run is scored under (default ``model``;
+    e.g. ``cnn_frames``, a cnn given the lstm's labelled frames per update).
     """
     if model not in MODELS:
         raise UserError(f"unknown model {model!r}: allowed models are {', '.join(MODELS)}")
     cfg = load_train_config(config, task, overrides)
+    cfg = resolve_time_spans(cfg, sequence_fps(read_sequences(dataset_dir)))
     out_dir = Path(out_dir)
     final, last = out_dir / "final.pt", out_dir / "last.pt"
     ckpt = None
@@ -234,22 +240,35 @@ def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_
                       device=cfg.device, threads=cfg.threads)
     elif not resume and (final.is_file() or last.is_file()):
         raise UserError(f"{out_dir} already holds a training run: resume it or choose another output")
-    return _run(cfg, Path(dataset_dir), out_dir, model, task, ckpt)
+    return _run(cfg, Path(dataset_dir), out_dir, model, task, ckpt, label or model)
+
+
+def split_of(cfg: TrainConfig, seqs: list) -> tuple[list, list, list]:
+    """(train, validation, test) sequences of ``cfg``: the simulations ``data.val_sims``
+    / ``data.test_sims`` name when the config fixes them, else drawn by the seed
+    (``data.test_fraction``, then ``data.val_fraction`` of the rest)."""
+    if cfg.data.test_sims or cfg.data.val_sims:
+        train_seqs, val_seqs, test_seqs = fixed_split(seqs, cfg.data.val_sims, cfg.data.test_sims)
+        if not test_seqs:
+            raise UserError("data.val_sims without data.test_sims: fix both or neither")
+    else:
+        train_seqs, test_seqs = split_sequences(seqs, cfg.data.test_fraction, cfg.data.split_by, cfg.seed)
+        val_seqs = []
+        if cfg.data.val_fraction > 0:
+            train_seqs, val_seqs = split_sequences(train_seqs, cfg.data.val_fraction,
+                                                   cfg.data.split_by, cfg.seed + 1)
+    if val_seqs and not cfg.optim.snapshot_every:
+        raise UserError("a validation set (data.val_fraction or data.val_sims) needs "
+                        "optim.snapshot_every > 0: the snapshots are what it chooses between")
+    return train_seqs, val_seqs, test_seqs
 
 
 def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: str,
-         ckpt: dict[str, Any] | None) -> Path:
+         ckpt: dict[str, Any] | None, label: str = "") -> Path:
     torch.set_num_threads(cfg.threads)
     where = _setup_dist(cfg)
     seqs = read_sequences(dataset_dir)
-    train_seqs, test_seqs = split_sequences(seqs, cfg.data.test_fraction, cfg.data.split_by, cfg.seed)
-    val_seqs: list = []
-    if cfg.data.val_fraction > 0:
-        if not cfg.optim.snapshot_every:
-            raise UserError("data.val_fraction needs optim.snapshot_every > 0: the snapshots are "
-                            "what the validation set chooses between")
-        train_seqs, val_seqs = split_sequences(train_seqs, cfg.data.val_fraction, cfg.data.split_by,
-                                               cfg.seed + 1)
+    train_seqs, val_seqs, test_seqs = split_of(cfg, seqs)
     if ckpt is not None:  # a resumed run keeps its split, even if the dataset has grown
         by_id = {s.render_id: s for s in seqs}
         kept = ckpt["split"]["train"] + ckpt["split"]["test"] + ckpt["split"].get("val", [])
@@ -277,7 +296,11 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     torch.manual_seed(cfg.seed)
     net = build_model(name, task, **model_kwargs(name, cfg))
     if ckpt is None and init_from:
-        copied = net.init_from(load_checkpoint(Path(init_from))["state_dict"])
+        # the cnn's trained weights, not the moving average its checkpoint is scored by:
+        # early in training the average still holds much of the random initialisation
+        # (0.99 ** 200 = 13 % of it after 200 crop steps)
+        start_from = load_checkpoint(Path(init_from))
+        copied = net.init_from(start_from.get("trained_state_dict") or start_from["state_dict"])
         log.info("lstm initialised from %s (%d tensors)", init_from, len(copied))
     net.to(where.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
@@ -314,13 +337,20 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         writer = SummaryWriter(str(out_dir / "tb"))
         write_json(out_dir / "config.json", {"model": name, "task": task,
                                              "config": config_to_dict(cfg)})
-    base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task,
+    base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task, "label": label or name,
             "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir),
             "split": {"train": [s.render_id for s in train_seqs],
                       "test": [s.render_id for s in test_seqs],
                       "val": [s.render_id for s in val_seqs]},
             "pos_weight": pos_weight, "positive_rate": positive_rate,
             "version": __version__, "torch": str(torch.__version__), "init_from": init_from or None}
+
+    # training wall time over every call that worked on this run (a resumed run adds on)
+    wall_before = float(ckpt.get("wall_time_s") or 0.0) if ckpt is not None else 0.0
+    called = time.time()
+
+    def wall_time() -> float:
+        return round(wall_before + time.time() - called, 1)
 
     def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carries | None = None,
                    optimizer: bool = True) -> None:
@@ -331,7 +361,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
                          "trained_state_dict": None if averaged is None else weights,
                          "optimizer": opt.state_dict() if optimizer else None,
                          "phase": phase, "step": step, "done": done,
-                         "carry": _carry_to_cpu(carry)})
+                         "carry": _carry_to_cpu(carry), "wall_time_s": wall_time()})
 
     val_file = out_dir / "val.json"
     val_scores: dict[str, float] = {}  # snapshot step -> validation AP
@@ -419,7 +449,7 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
     if val_seqs and where.main and cfg.optim.full_steps > 0:  # (not a crop-only run)
         best = max(sorted(val_scores, key=int), key=lambda k: val_scores[k])  # earliest of ties
         chosen = load_checkpoint(out_dir / "snapshots" / f"full_{int(best):06d}.pt")
-        _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None,
+        _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None, "wall_time_s": wall_time(),
                                      "selected": {"step": int(best), "val_ap": val_scores[best],
                                                   "last_step": cfg.optim.full_steps}})
         log.info("%s %s: final.pt holds the weights at %s (validation AP %.4f)", task, name, best,

@@ -4,8 +4,11 @@ With slack ``k`` pixels (the paper's figures use 0..k):
 
 - a predicted positive (score >= threshold) is correct if a true positive lies within
   Euclidean pixel distance ``k`` of it: precision = |P and dilate(T, disc k)| / |P|;
-- a true positive is recalled if a predicted positive lies within distance ``k``:
-  recall = |T and dilate(P, disc k)| / |T|.
+- recall stays exact, as in the paper, which relaxes precision only: recall = |T and P|
+  / |T| (:meth:`SlackPR.curve`, the ``slack_k`` figures);
+- the variant relaxing recall as well (a true positive recalled if a predicted positive
+  lies within distance ``k``: recall = |T and dilate(P, disc k)| / |T|) is kept as a
+  second figure (``relax="both"``, the ``both_slack_k`` figures).
 
 The neighbourhood is a disc (pixel offsets (dy, dx) with dy^2 + dx^2 <= k^2), since the
 paper speaks of pixel distance. A true pixel is recalled at threshold ``t`` exactly when
@@ -98,30 +101,39 @@ class SlackPR:
                 near_max = cv2.dilate(scores, kernel) if k else scores
                 self.recalled[k] += np.bincount(self._bin(near_max[truth]), minlength=self.bins)
 
-    def curve(self, slack: int) -> PRCurve:
-        """The curve at ``slack`` pixels, thresholds from high to low."""
+    def curve(self, slack: int, relax: str = "precision") -> PRCurve:
+        """The curve at ``slack`` pixels, thresholds from high to low: the slack on
+        precision only (``relax="precision"``, the paper's) or on recall as well
+        (``relax="both"``)."""
+        if relax not in ("precision", "both"):
+            raise ValueError(f"relax = {relax!r}: 'precision' or 'both'")
         # counts of pixels with score >= threshold j/bins: reverse cumulative sums
         pred = np.cumsum(self.predicted[::-1])
         corr = np.cumsum(self.correct[slack][::-1])
-        rec = np.cumsum(self.recalled[slack][::-1])
+        rec = np.cumsum(self.recalled[slack if relax == "both" else 0][::-1])
         with np.errstate(invalid="ignore", divide="ignore"):
             precision = np.where(pred > 0, corr / np.maximum(pred, 1), np.nan)
             recall = rec / self.positives if self.positives else np.full(self.bins, np.nan)
         thresholds = np.arange(self.bins - 1, -1, -1) / self.bins
         return PRCurve(slack, thresholds, precision, recall, self.positives)
 
-    def curves(self) -> list[PRCurve]:
-        return [self.curve(k) for k in range(self.slack_max + 1)]
+    def curves(self, relax: str = "precision") -> list[PRCurve]:
+        return [self.curve(k, relax) for k in range(self.slack_max + 1)]
 
     def summary(self) -> dict[str, dict[str, float | None]]:
-        """{"slack_k": {"ap", "best_f1", "best_threshold"}} for k = 0..slack_max."""
+        """{"slack_k": {"ap", "best_f1", "best_threshold"}} for k = 0..slack_max, the
+        slack on precision only (the paper's), and the same as "both_slack_k" with the
+        slack on recall too (k >= 1; at 0 they are the same)."""
         out = {}
-        for c in self.curves():
-            f1, thr = c.best_f1()
-            ap = c.average_precision()
-            out[f"slack_{c.slack}"] = {
-                "ap": None if np.isnan(ap) else round(ap, 6),
-                "best_f1": round(f1, 6),
-                "best_threshold": None if np.isnan(thr) else round(thr, 6),
-            }
+        for relax, prefix in (("precision", "slack"), ("both", "both_slack")):
+            for c in self.curves(relax):
+                if relax == "both" and c.slack == 0:
+                    continue
+                f1, thr = c.best_f1()
+                ap = c.average_precision()
+                out[f"{prefix}_{c.slack}"] = {
+                    "ap": None if np.isnan(ap) else round(ap, 6),
+                    "best_f1": round(f1, 6),
+                    "best_threshold": None if np.isnan(thr) else round(thr, 6),
+                }
         return out

@@ -311,16 +311,22 @@ class LSTMCNN(_FCNBase):
             return y, state, prev
         return y
 
-    def init_from(self, cnn_state: dict[str, torch.Tensor], open_bias: float = 2.0) -> list[str]:
+    def init_from(self, cnn_state: dict[str, torch.Tensor], forget_bias: float = 1.0,
+                  output_bias: float = 1.0) -> list[str]:
         """Start from a trained ``cnn``: its trunk, second 1x1 layer and deconvolution
         copied, and its first 1x1 layer (trunk features -> ``fc`` channels, the layer the
-        LSTM replaces) as the LSTM's cell input from the trunk features.
+        LSTM replaces) as the LSTM's cell input g = tanh(W x + b) from the trunk features.
 
-        The input and output gates start open (bias ``open_bias``), so at the first step
-        h = o * tanh(i * tanh(W x + b)) follows the cnn's ReLU(W x + b) where it is
-        positive: the initialised network starts out predicting what the cnn does. The
-        gates' other weights and the prediction branch keep their fresh initialisation.
-        Returns the names of the copied tensors (``fc1`` ones included).
+        The input, forget and output gates start at their biases alone (their weights
+        zeroed; training grows them): forget f = sigmoid(``forget_bias``), input i = 1 - f
+        (bias -``forget_bias``), so c = f c_prev + (1 - f) g is a moving average of g over
+        about 1 / (1 - f) frames (3.7 at bias 1) and stays within |g| < 1, where tanh(c)
+        is not saturated (input 2 and forget 1 made c settle at 3.3 g, tanh(c) flat at 1
+        for most of the cells); output o = sigmoid(``output_bias``). On a still scene the
+        initialised network then settles at h = o tanh(g), following the cnn's
+        ReLU(W x + b) where it is positive. The prediction branch and the gates' input
+        from it keep their fresh initialisation. Returns the names of the copied tensors
+        (``fc1`` ones included).
         """
         own = self.state_dict()
         shared = ("trunk", "fc2", "up")
@@ -332,10 +338,13 @@ class LSTMCNN(_FCNBase):
         hid, feat = self.fc_channels, self.feat_channels
         if w is not None and tuple(w.shape) == (hid, feat, 1, 1):
             with torch.no_grad():
-                g = slice(2 * hid, 3 * hid)  # gate order: input, forget, cell input, output
-                self.cell.gates.weight[g, :feat].copy_(w)
-                self.cell.gates.bias[g].copy_(bias)
-                self.cell.gates.bias[:hid].fill_(open_bias)
-                self.cell.gates.bias[3 * hid :].fill_(open_bias)
+                gates = self.cell.gates  # rows: input, forget, cell input, output (hid each)
+                g = slice(2 * hid, 3 * hid)
+                gates.weight[g, :feat].copy_(w)
+                gates.bias[g].copy_(bias)
+                for rows, b in ((slice(0, hid), -forget_bias), (slice(hid, 2 * hid), forget_bias),
+                                (slice(3 * hid, 4 * hid), output_bias)):
+                    gates.weight[rows].zero_()
+                    gates.bias[rows].fill_(b)
             names += ["fc1.0.weight", "fc1.0.bias"]
         return names

@@ -14,7 +14,8 @@ import numpy as np  # noqa: E402
 
 from train.metrics import PRCurve  # noqa: E402
 
-TITLES = {"cnn": "CNN", "mfcnn": "MF-CNN", "lstm": "LSTM-CNN", "prior": "per-pixel prior (train)"}
+TITLES = {"cnn": "CNN", "mfcnn": "MF-CNN", "lstm": "LSTM-CNN", "cnn_frames": "CNN, the LSTM-CNN's frames",
+          "prior": "per-pixel prior (train)"}
 
 
 def plot_pr(curves: dict[str, list[PRCurve]], path: Path, title: str) -> Path:
@@ -88,14 +89,15 @@ def tracking_image(x: np.ndarray) -> np.ndarray:
     return (rgb * 255).astype(np.uint8)
 
 
-def plot_curves(curves: dict[str, dict[str, dict[str, dict[str, dict]]]], path: Path, title: str) -> Path:
-    """Test AP (slack 0) over full-image iterations, one panel per task: per network the
+def plot_curves(curves: dict[str, dict[str, dict[str, dict[str, dict]]]], path: Path, title: str,
+                side: str = "test") -> Path:
+    """AP on the ``side`` sequences (slack 0) over full-image iterations, one panel per task: per network the
     mean over seeds and the band from the lowest to the highest seed; for tracking also
     the AP on memory frames (dashed). ``curves``: {task: {model: {step: {"ap": stats,
     "memory_ap": stats}}}} with stats {"mean", "min", "max"} as in ``summary.json``."""
     tasks = list(curves)
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.4 * len(tasks), 3.4), squeeze=False)
-    colors = {"cnn": "tab:blue", "mfcnn": "tab:orange", "lstm": "tab:green"}
+    colors = {"cnn": "tab:blue", "mfcnn": "tab:orange", "lstm": "tab:green", "cnn_frames": "tab:purple"}
     for ax, task in zip(axes[0], tasks, strict=True):
         for name, points in curves[task].items():
             steps = sorted(points, key=int)
@@ -111,7 +113,7 @@ def plot_curves(curves: dict[str, dict[str, dict[str, dict[str, dict]]]], path: 
                 ax.fill_between(x, lo, hi, color=colors.get(name), alpha=0.15 if key == "ap" else 0.08)
         ax.set_title(task, fontsize=10)
         ax.set_xlabel("full-image iterations")
-        ax.set_ylabel("test AP, slack 0")
+        ax.set_ylabel(f"{side} AP, slack 0")
         ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="lower right", framealpha=0.7)

@@ -40,6 +40,13 @@ MUTATIONS = {
         "            out, state, prev = model(x[None], prev, state, return_state=True)",
         "            out, state, prev = model(x[None], None, None, return_state=True)",
         LOOP + "test_evaluation_carries_the_lstm_state_through_a_sequence"),
+    "memory removed from the model (state and prediction zeroed at every step)": (
+        "train/models.py",
+        "            r = self.rec(prev)  # (B, R, h, w)\n"
+        "            state = self.cell(torch.cat([feats[:, step], r], dim=1), state)",
+        "            r = self.rec(torch.zeros_like(prev))\n"
+        "            state = self.cell(torch.cat([feats[:, step], r], dim=1), self.zero_state(feats[:, step]))",
+        "tests/train/test_train_learning.py::test_tracking_networks_beat_trivial_baselines"),
     "every other frame scored": (
         "train/evaluate.py",
         "            for k, prob, truth, x in predict_sequence(model, s, store):\n",

@@ -57,9 +57,45 @@ def test_tracking_frame_is_one_hot_and_amodal(synthetic_dataset):
     assert np.array_equal(x[0] > 0, labels[..., 3] == 1)  # pourer visible
     assert np.array_equal(y, labels[..., 2] > 0)
     assert y.any() and not (x[2] > 0).any()  # liquid at frame 0 is all hidden in the cup
-    # a smaller input keeps label values (nearest neighbour only)
+    # a smaller input keeps label values, shrunk by area: a pixel is liquid where at
+    # least half of its 2 x 2 block is, and its visible class is the block's majority
     xs, ys = load_frame(seq, 0, "tracking", (32, 24))
     assert set(np.unique(xs)) <= {0.0, 1.0} and ys.shape == (24, 32)
+    blocks = (labels[..., 2] > 0).reshape(24, 2, 32, 2).mean(axis=(1, 3))
+    assert np.array_equal(ys, blocks >= 0.5)
+
+
+def test_labels_shrink_by_area_not_nearest_neighbour():
+    """A stream one source pixel wide in every other column of 3 x 3 blocks: nearest
+    neighbour keeps whatever pixel it samples (speckle or nothing); by area, a block is
+    liquid exactly where at least half of it is, and takes its majority visible class."""
+    from train.data import shrink_labels
+
+    lab = np.zeros((6, 9, 4), np.uint8)
+    lab[:, 0:2, 2] = 255  # 2 of 3 columns of the first block column: liquid
+    lab[:, 3, 2] = 255  # 1 of 3 columns of the second: not
+    lab[:3, 6:9, 3] = 3  # the top right block visibly liquid, the bottom right pourer
+    lab[3:, 6:8, 3] = 1
+    small = shrink_labels(lab, (3, 2))
+    assert small.shape == (2, 3, 4)
+    assert (small[..., 2] > 0).tolist() == [[True, False, False], [True, False, False]]
+    assert small[..., 3].tolist() == [[0, 0, 3], [0, 0, 1]]
+    assert np.array_equal(shrink_labels(lab, (9, 6)), lab)
+
+
+def test_fixed_split_by_simulation_names_and_patterns(synthetic_dataset):
+    from train.data import fixed_split
+
+    seqs = read_sequences(synthetic_dataset)
+    train, val, test = fixed_split(seqs, ("synsim00[01]",), ("synsim002", "synsim01*"))
+    assert {s.sim_id for s in val} == {"synsim000", "synsim001"}
+    assert {s.sim_id for s in test} == {"synsim002"} | {f"synsim{i:03d}" for i in range(10, 16)}
+    assert len(train) + len(val) + len(test) == len(seqs)
+    assert not {s.sim_id for s in train} & ({s.sim_id for s in val} | {s.sim_id for s in test})
+    with pytest.raises(UserError, match="matches none"):
+        fixed_split(seqs, ("nosuchsim",), ())
+    with pytest.raises(UserError, match="both"):
+        fixed_split(seqs, ("synsim003",), ("synsim00*",))
 
 
 def test_frame_store_decodes_once_and_matches_the_pngs(synthetic_dataset, tmp_path):

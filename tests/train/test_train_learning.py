@@ -1,13 +1,18 @@
 """A short CPU training run learns: on held-out synthetic sequences the networks beat
 the trivial baselines (always background; the per-pixel prior of the training split),
-and the lstm, trained as it is tested, beats the prior on the memory frames too."""
+and the lstm, trained as it is tested, beats the prior on the memory frames too, and
+uses its memory there: with every frame seen alone its AP on the frames after the pour
+falls by at least a tenth (0.61 -> 0.48 in this run; the issue's third is asked of the
+full comparison). The same check fails for the cnn, which has no memory (beating
+the prior on memory frames alone, a cnn can do: the bowl's place and the scene's phase
+are in view)."""
 
 import numpy as np
 import pytest
 import torch
 
 from train.data import FrameStore, read_sequences
-from train.evaluate import evaluate
+from train.evaluate import evaluate, memory_use
 from train.loop import load_checkpoint, train
 from train.models import build_model
 
@@ -21,9 +26,22 @@ CONFIG = {
 NET = {"conv_channels": (16, 32, 32), "fc_channels": 32}
 
 
-def _first_frame_agreement(crop_ckpt, dataset):
+def assert_uses_memory(checkpoint, dataset, test_ids):
+    """The memory test: the network's AP on the memory frames after the pour drops by
+    at least a tenth when every frame is seen alone."""
+    seqs = {s.render_id: s for s in read_sequences(dataset)}
+    store = FrameStore.for_dataset(dataset, "tracking", (64, 48))
+    from train.loop import model_from_checkpoint
+
+    got = memory_use(model_from_checkpoint(load_checkpoint(checkpoint)), [seqs[i] for i in test_ids], store)
+    assert got["drop"] >= 0.1, got
+    return got
+
+
+def _first_frame_agreement(crop_ckpt, dataset, frames=12):
     """Correlation of the crop-trained cnn's probabilities with those of an lstm
-    initialised from it, at the first frame (zero state), on real frames."""
+    initialised from it, on real frames, the lstm shown each frame ``frames`` times
+    from a zero state (its cell settles at the cnn's features)."""
     state = load_checkpoint(crop_ckpt)["state_dict"]
     cnn = build_model("cnn", "tracking", **NET)
     cnn.load_state_dict(state)
@@ -33,7 +51,7 @@ def _first_frame_agreement(crop_ckpt, dataset):
     x = torch.from_numpy(np.stack([store.frames(s, [12])[0][0] for s in read_sequences(dataset)]))
     with torch.no_grad():
         a = torch.sigmoid(cnn.eval()(x)).flatten()
-        b = torch.sigmoid(lstm.eval()(x[:, None])[:, 0]).flatten()
+        b = torch.sigmoid(lstm.eval()(x[:, None].repeat(1, frames, 1, 1, 1))[:, -1]).flatten()
     return float(torch.corrcoef(torch.stack([a, b]))[0, 1])
 
 
@@ -53,3 +71,9 @@ def test_tracking_networks_beat_trivial_baselines(synthetic_dataset, tmp_path):
         assert got["best_f1"] > prior["slack_0"]["best_f1"] + 0.05, (name, got, prior)
     memory = task["models"]["lstm"]["memory"]["slack_0"]["ap"]
     assert memory > prior["memory"]["slack_0"]["ap"] + 0.02, (memory, prior["memory"])
+    used = assert_uses_memory(lstm, synthetic_dataset, task["test_sequences"])
+    print("lstm memory use", used)
+    with pytest.raises(AssertionError):  # the test fails for a network without memory
+        assert_uses_memory(cnn, synthetic_dataset, task["test_sequences"])
+    ablation = task["models"]["lstm"]["ablation"]["reset_both"]["memory_after"]["slack_0"]["ap"]
+    assert ablation == pytest.approx(used["ap_alone"], abs=1e-6)

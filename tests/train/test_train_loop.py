@@ -290,3 +290,90 @@ def test_validation_set_chooses_the_final_weights(synthetic_dataset, tmp_path, m
     with pytest.raises(UserError, match="snapshot_every"):
         train(TINY, synthetic_dataset, tmp_path / "no_snapshots", name, "tracking",
               {"data.val_fraction": 0.3}, False)
+
+
+def test_wall_time_adds_up_over_resumed_calls(synthetic_dataset, tmp_path, monkeypatch):
+    """A run's wall time counts every call that trained it, not only the last one: the
+    clock is moved on 100 s between the two calls here, which must not count, while each
+    call's own time does."""
+    import train.loop as loop
+
+    clock = [1000.0]
+
+    def tick():
+        clock[0] += 1.0  # every reading of the clock: one second of training
+        return clock[0]
+
+    monkeypatch.setattr(loop.time, "time", tick)
+    over = {"optim.crop_steps": 0, "optim.checkpoint_every": 1}
+    part = train(TINY, synthetic_dataset, tmp_path / "run", "cnn", "detection", {**over, "optim.full_steps": 2}, False)
+    first = load_checkpoint(part)["wall_time_s"]
+    assert first > 0
+    part.unlink()
+    clock[0] += 100.0  # idle between the calls
+    resumed = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "run", "cnn", "detection",
+                                    {**over, "optim.full_steps": 4}, True))["wall_time_s"]
+    before = load_checkpoint(tmp_path / "run" / "last.pt")
+    assert before["step"] == 4
+    assert first < resumed < first + 100.0
+
+
+def test_time_spans_in_seconds_become_frames_at_the_datasets_rate(synthetic_dataset, tmp_path):
+    """The synthetic sequences run at 10 frames/s: 0.3 s of mfcnn window is 3 frames, a
+    0.55 s unroll 6 (rounded); a dataset without a frame rate refuses seconds."""
+    from train.config import frames_of, resolve_time_spans
+
+    assert frames_of(32 / 30, 30 / 3) == 11 and frames_of(180 / 30, 10) == 60  # the paper's at stride 3
+    spans = {"model.window_s": 0.3, "optim.unroll_s": 0.55, "optim.crop_steps": 0, "optim.full_steps": 1}
+    mf = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "mf", "mfcnn", "tracking", spans, False))
+    assert mf["config"]["model"]["frames"] == 3 and mf["config"]["optim"]["unroll"] == 6
+    assert mf["config"]["model"]["window_s"] == 0.3
+    with pytest.raises(UserError, match="frame rate"):
+        resolve_time_spans(load_train_config(TINY, "tracking", {"optim.unroll_s": 1.0}), None)
+    resumed = train(TINY, synthetic_dataset, tmp_path / "mf", "mfcnn", "tracking", spans, True)
+    assert resumed == tmp_path / "mf" / "final.pt"
+
+
+def test_lstm_starts_from_the_cnns_trained_weights_not_their_average(synthetic_dataset, tmp_path):
+    over = {"optim.average": 0.9, "optim.full_steps": 0, "optim.crop_steps": 3}
+    train(TINY, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", over, False)
+    crop = load_checkpoint(tmp_path / "cnn" / "crop.pt")
+    lstm = load_checkpoint(train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking",
+                                 {**over, "optim.init_from": str(tmp_path / "cnn" / "crop.pt")}, False))
+    key = "trunk.0.weight"
+    assert not torch.equal(crop["trained_state_dict"][key], crop["state_dict"][key])
+    assert torch.equal(lstm["trained_state_dict"][key], crop["trained_state_dict"][key])
+
+
+def test_memory_groups_and_the_lstm_ablation(synthetic_dataset, tmp_path):
+    """The memory frames split into before / after the pour and negatives, which add up
+    to them; the lstm is scored with its state, its prediction and both reset, the
+    last the same as every frame played alone from zeros."""
+    lstm = train(TINY, synthetic_dataset, tmp_path / "lstm", "lstm", "tracking", {}, False)
+    task = evaluate([lstm], synthetic_dataset, tmp_path / "eval", slack_max=1, bins=50,
+                    figures=False)["tasks"]["tracking"]
+    got = task["models"]["lstm"]
+    groups = ("memory_before", "memory_after", "memory_negative")
+    assert sum(got[g]["frames"] for g in groups) == got["memory"]["frames"] > 0
+    assert sum(got[g]["positives"] for g in groups) == got["memory"]["positives"]
+    assert got["memory_negative"]["positives"] == 0 and got["memory_negative"]["slack_0"]["ap"] is None
+    assert got["memory_after"]["frames"] > 0 and got["memory_before"]["frames"] > 0
+    assert set(got["ablation"]) == {"reset_state", "reset_prediction", "reset_both"}
+    assert got["wall_time_s"] > 0
+    for reset in got["ablation"].values():
+        assert reset["frames"] == got["frames"] and reset["memory"]["frames"] == got["memory"]["frames"]
+    model = model_from_checkpoint(load_checkpoint(lstm))
+    seqs = {s.render_id: s for s in read_sequences(synthetic_dataset)}
+    seq = seqs[task["test_sequences"][0]]
+    store = FrameStore("tracking", (64, 48), tmp_path / "cache")
+    alone = np.stack([p for _, p, _, _ in predict_sequence(model, seq, store, reset="both")])
+    x, _ = store.frames(seq, range(seq.frames))
+    with torch.no_grad():
+        each = torch.sigmoid(model(torch.from_numpy(x)[:, None]))[:, 0, 0].numpy()  # every frame a sequence
+    assert np.allclose(alone, each, atol=1e-5)
+    carried = np.stack([p for _, p, _, _ in predict_sequence(model, seq, store)])
+    assert not np.allclose(alone, carried, atol=1e-4)
+    with pytest.raises(UserError, match="reset"):
+        list(predict_sequence(model_from_checkpoint(load_checkpoint(
+            train(TINY, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", {}, False))), seq, store,
+            reset="state"))

@@ -31,7 +31,7 @@ def test_slack_counts_by_hand(one_true_pixel):
     scores, truth = one_true_pixel
     acc = SlackPR(slack_max=3, bins=10)
     acc.update(scores, truth)
-    c = acc.curves()
+    c = acc.curves("both")
     # threshold 0.9: only (2,3) predicted
     assert _at(c[0], 0.9) == (0.0, 0.0)  # no slack: wrong pixel, nothing recalled
     assert _at(c[1], 0.9) == (1.0, 1.0)  # within 1 pixel both ways
@@ -42,6 +42,17 @@ def test_slack_counts_by_hand(one_true_pixel):
     # threshold 0: all 25 pixels predicted
     assert _at(c[0], 0.0) == (pytest.approx(1 / 25), 1.0)
     assert _at(c[1], 0.0) == (pytest.approx(5 / 25), 1.0)  # the 5 pixels of the radius-1 disc
+    # the paper's slack, on precision only: the same precision, recall as at slack 0
+    p = acc.curves()
+    assert _at(p[1], 0.9) == (1.0, 0.0)  # the neighbour counts as right, recalls nothing
+    assert _at(p[3], 0.6) == (1.0, 0.0)
+    assert _at(p[1], 0.0) == (pytest.approx(5 / 25), 1.0)  # (2,2) itself predicted at 0
+    for k in range(4):
+        assert np.array_equal(p[k].recall, c[0].recall, equal_nan=True)
+        assert np.array_equal(p[k].precision, c[k].precision, equal_nan=True)
+    summary = acc.summary()
+    assert set(summary) == {f"slack_{k}" for k in range(4)} | {f"both_slack_{k}" for k in (1, 2, 3)}
+    assert summary["slack_1"]["ap"] < summary["both_slack_1"]["ap"]
 
 
 def test_recall_needs_a_prediction_nearby():
@@ -52,7 +63,8 @@ def test_recall_needs_a_prediction_nearby():
     acc = SlackPR(slack_max=1, bins=10)
     acc.update(scores, truth)
     assert _at(acc.curve(0), 0.8) == (0.0, 0.0)
-    assert _at(acc.curve(1), 0.8) == (1.0, 0.5)  # (0,0) recalled, (5,5) not
+    assert _at(acc.curve(1, "both"), 0.8) == (1.0, 0.5)  # (0,0) recalled, (5,5) not
+    assert _at(acc.curve(1), 0.8) == (1.0, 0.0)  # the paper's: neither pixel itself predicted
 
 
 def test_accumulates_over_frames_and_perfect_ap():

@@ -154,6 +154,30 @@ def test_lstm_initialised_from_cnn():
     assert torch.equal(own["cell.gates.bias"][16:24], cnn.state_dict()["fc1.0.bias"])
 
 
+def test_lstm_cell_starts_unsaturated():
+    """Initialised from a cnn, the gates start at their biases: input = 1 - forget, so
+    on a still scene the cell settles at its input g (|c| < 1, tanh(c) far from flat)
+    instead of g i / (1 - f) (3.3 g with input 2 and forget 1), and h = o tanh(g)."""
+    torch.manual_seed(0)
+    cnn = build_model("cnn", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
+    with torch.no_grad():
+        cnn.fc1[0].weight.mul_(20)  # large inputs: g near +-1 at many cells
+    lstm = build_model("lstm", "tracking", conv_channels=(4, 8, 8), fc_channels=8)
+    lstm.init_from(cnn.state_dict())
+    bias = lstm.state_dict()["cell.gates.bias"]
+    assert torch.allclose(bias[:8], torch.full((8,), -1.0)) and torch.allclose(bias[8:16], torch.ones(8))
+    u = torch.randn(2, lstm.cell.gates.in_channels - 8, 5, 6)
+    state = (torch.zeros(2, 8, 5, 6), torch.zeros(2, 8, 5, 6))
+    with torch.no_grad():
+        g = torch.tanh(lstm.cell.gates(torch.cat([u, state[0]], 1))[:, 16:24])  # first step
+        for _ in range(40):
+            state = lstm.cell(u, state)
+    assert g.abs().max() > 0.9  # the test's inputs reach the cell's range
+    assert state[1].abs().max() < 1.0
+    # settled: c tracks g (the h-dependence of g is the only drift), h = sigmoid(1) tanh(c)
+    assert torch.allclose(state[0], torch.sigmoid(torch.tensor(1.0)) * torch.tanh(state[1]), atol=1e-6)
+
+
 def test_bad_names_are_user_errors():
     with pytest.raises(UserError, match="unknown model"):
         build_model("resnet", "detection")

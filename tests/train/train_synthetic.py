@@ -155,7 +155,7 @@ def write_synthetic_dataset(root: Path, sequences: int = 12, frames: int = 24, w
             cv2.imwrite(str(rdir / "labels" / f"{k:05d}.png"), lab[..., [2, 1, 0, 3]])
         write_meta(rdir, {"render_id": rid, "sim_id": f"synsim{i:03d}", "seed": seed,
                           "negative": negative, "width": width, "height": height,
-                          "frames": frames, "label_values": LABEL_VALUES, "synthetic": True})
+                          "frames": frames, "fps": 10.0, "label_values": LABEL_VALUES, "synthetic": True})
         index.append({"render_id": rid, "sim_id": f"synsim{i:03d}", "frames": frames,
                       "path": f"renders/{rid}", "negative": negative})
     write_json(root / "dataset.json", {"name": "synthetic", "seed": seed, "sequences": sequences})
