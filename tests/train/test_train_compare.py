@@ -1,5 +1,6 @@
-"""The comparison over seeds: one run per seed and network, the curve from snapshots,
-the summary with spreads; an interrupted comparison resumes."""
+"""The comparison over seeds: one run per seed and network, scored on the validation
+pours, the curve from snapshots, the summary with spreads; an interrupted comparison
+resumes."""
 
 import json
 
@@ -9,7 +10,8 @@ from train.compare import run_seeds
 
 TINY = {
     "threads": 1,
-    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0, "test_fraction": 0.25},
+    "data": {"size": [64, 48], "crop_size": [32, 32], "workers": 0, "test_fraction": 0.25,
+             "val_fraction": 0.25},
     "model": {"conv_channels": [4, 8, 8], "fc_channels": 8, "rec_channels": [4, 4, 4]},
     "optim": {"crop_steps": 2, "full_steps": 4, "crop_batch": 2, "batch": 2, "unroll": 4,
               "snapshot_every": 2, "checkpoint_every": 2},
@@ -19,11 +21,18 @@ TINY = {
 @pytest.mark.slow
 def test_seeds_curve_and_summary(synthetic_dataset, tmp_path):
     out = tmp_path / "cmp"
-    run_seeds(synthetic_dataset, out, TINY, seeds=(0,), tasks=("tracking",), models=("cnn", "lstm"))
+    models = ("cnn", "lstm", "cnn_frames")
+    run_seeds(synthetic_dataset, out, TINY, seeds=(0,), tasks=("tracking",), models=models)
     summary = run_seeds(synthetic_dataset, out, TINY, seeds=(0, 1), tasks=("tracking",),
-                        models=("cnn", "lstm"))  # seed 0 reused, seed 1 added
+                        models=models)  # seed 0 reused, seed 1 added
     task = summary["tasks"]["tracking"]
-    assert summary["seeds"] == [0, 1] and task["seeds"] == [0, 1]
+    assert summary["seeds"] == [0, 1] and task["seeds"] == [0, 1] and task["scored_on"] == "val"
+    # the equal-frames cnn: the lstm's batch x unroll labelled frames per update
+    assert task["budgets"]["lstm"]["labelled_frames"] == [8, 8] == task["budgets"]["cnn_frames"]["labelled_frames"]
+    assert task["budgets"]["cnn"]["labelled_frames"] == [2, 2]
+    assert task["budgets"]["lstm"]["flops"][0] > task["budgets"]["cnn_frames"]["flops"][0] > 0
+    assert {"reset_both_memory_ap_slack_0", "memory_after_ap_slack_0"} <= set(task["scores"]["lstm"])
+    assert "lstm - cnn_frames ap_slack_0" in task["paired"]
     lstm = task["scores"]["lstm"]
     assert len(lstm["ap_slack_0"]["seeds"]) == 2 and lstm["ap_slack_0"]["std"] is not None
     assert {"memory_ap_slack_0", "fraction_ratio"} <= set(lstm)
@@ -32,7 +41,8 @@ def test_seeds_curve_and_summary(synthetic_dataset, tmp_path):
     assert task["curve"]["lstm"]["4"]["ap"]["seeds"] == lstm["ap_slack_0"]["seeds"]
     assert "lstm - cnn ap_slack_0" in task["paired"] and "lstm - prior memory_ap_slack_0" in task["paired"]
     assert task["test_sequences"]["0"] != task["test_sequences"]["1"]  # the seed picks the split
-    assert (out / "summary.md").read_text().count("| lstm |") == 1 and (out / "ap_curve.png").is_file()
+    # one lstm row in each table: scores, memory frames, memory ablated, budget per update
+    assert (out / "summary.md").read_text().count("| lstm |") == 4 and (out / "ap_curve.png").is_file()
     metrics = json.loads((out / "seed0" / "eval" / "metrics.json").read_text())
     assert metrics["tasks"]["tracking"]["models"]["cnn"]["checkpoint"] == "../tracking/cnn/final.pt"
 

@@ -44,7 +44,7 @@ def test_config_layers_and_errors(tmp_path):
 
 
 def test_shipped_configs_load():
-    for name in ("paper_detection", "paper_tracking", "smoke"):
+    for name in ("paper_detection", "paper_tracking", "smoke", "compare_cpu", "paper_camera"):
         for task in ("detection", "tracking"):
             load_train_config(name, task)
 
