@@ -160,8 +160,8 @@ def _read(path: Path, flags: int) -> np.ndarray:
 def shrink_labels(lab: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """RGBA labels (H, W, 4) uint8 at ``size`` = (W, H): each of R, G, B (pourer, target,
     liquid; > 0 where present) is set (255) where it covers at least half of the new
-    pixel's area, and A (the visible class) is the class covering most of it (the lower
-    class value on a tie). Growing, nearest neighbour (every new pixel lies in one old)."""
+    pixel's area, and A (the visible class) is visible liquid where that covers at least
+    half of it, else the class covering most of it (the lower class value on a tie). Growing, nearest neighbour (every new pixel lies in one old)."""
     if (lab.shape[1], lab.shape[0]) == tuple(size):
         return lab
     if size[0] > lab.shape[1] or size[1] > lab.shape[0]:
@@ -174,6 +174,9 @@ def shrink_labels(lab: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     shares = np.stack([cv2.resize((lab[..., 3] == v).astype(np.float32), tuple(size),
                                   interpolation=cv2.INTER_AREA) for v in classes])
     out[..., 3] = classes[np.argmax(shares, axis=0)]
+    if VISIBLE_LIQUID in classes:  # visible liquid where at least half of the pixel is
+        liquid = shares[int(np.flatnonzero(classes == VISIBLE_LIQUID)[0])] >= 0.5 - 1e-6
+        out[..., 3][liquid] = VISIBLE_LIQUID
     return out
 
 

@@ -3,8 +3,8 @@
 - ``cnn`` and ``mfcnn``: ``optim.crop_steps`` iterations on crops around visible
   liquid (the task's target), then ``optim.full_steps`` on full images. The crop-phase
   weights are kept as ``crop.pt``.
-- ``lstm``: initialised from a crop-trained ``cnn`` (``optim.init_from``, or one trained
-  first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations as it is tested:
+- ``lstm``: initialised from a crop-trained ``cnn``'s trained (not averaged) weights
+  (``optim.init_from``, or one trained first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations as it is tested:
   ``optim.streams`` lanes each play whole training sequences from frame 0
   (:class:`train.data.SequenceStreams`), ``optim.batch`` of them (a group) trained per
   iteration in turn, ``optim.unroll`` frames each; each group's LSTM state and the
@@ -19,11 +19,14 @@ initialisation read; the trained weights ride along for resuming). Checkpoints (
 ``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
 config, the split, the phase and the iteration (and the lstm's carried state), as
 tensors and plain data that load without running code (:mod:`train.checkpoint`), and
-resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i). With
+resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i); they
+carry the training wall time summed over every call (``wall_time_s``). With
 ``optim.snapshot_every``, the full phase also keeps its weights every that many
 iterations as ``OUT/snapshots/full_<step>.pt``, for the curve of test AP over training.
-With ``data.val_fraction``, that share of the training simulations is held out as a
-validation set: each snapshot (and the last weights, kept as a snapshot too) is scored
+The split (:func:`split_of`) is the one the config fixes by simulation
+(``data.val_sims``, ``data.test_sims``: a sealed test set, the same for every seed) or
+drawn by the seed. With ``data.val_fraction`` (or ``data.val_sims``), a validation set is
+held out of the training simulations: each snapshot (and the last weights, kept as a snapshot too) is scored
 there (AP at slack 0, ``OUT/val.json``), and ``final.pt`` holds the best-scoring one, so
 the number of iterations a network is scored at is chosen without the test set.
 Frames are decoded once into the dataset's cache (:class:`train.data.FrameStore`).

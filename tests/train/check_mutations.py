@@ -49,8 +49,8 @@ MUTATIONS = {
         "tests/train/test_train_learning.py::test_tracking_networks_beat_trivial_baselines"),
     "every other frame scored": (
         "train/evaluate.py",
-        "            for k, prob, truth, x in predict_sequence(model, s, store):\n",
-        "            for k, prob, truth, x in predict_sequence(model, s, store):\n"
+        "            for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n",
+        "            for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n"
         "                if k % 2:\n                    continue\n",
         LOOP + "test_lstm_from_crop_cnn_and_evaluation_outputs"),
 }

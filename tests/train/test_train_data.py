@@ -81,6 +81,10 @@ def test_labels_shrink_by_area_not_nearest_neighbour():
     assert (small[..., 2] > 0).tolist() == [[True, False, False], [True, False, False]]
     assert small[..., 3].tolist() == [[0, 0, 3], [0, 0, 1]]
     assert np.array_equal(shrink_labels(lab, (9, 6)), lab)
+    half = np.zeros((2, 2, 4), np.uint8)
+    half[0, :, 3] = 3  # half visible liquid, half pourer: liquid (at least half of it)
+    half[1, :, 3] = 1
+    assert shrink_labels(half, (1, 1))[0, 0, 3] == 3
 
 
 def test_fixed_split_by_simulation_names_and_patterns(synthetic_dataset):
