@@ -76,7 +76,9 @@ def _faces(vertices: np.ndarray, faces: np.ndarray, camera: _Camera, colour, cul
 def _load_ply(path: Path):
     import trimesh
 
-    mesh = trimesh.load(str(path), file_type="ply", process=False, force="mesh")
+    from pourgen.mesh_file import load_mesh
+
+    mesh = load_mesh(path, "ply", process=False, force="mesh")
     if not isinstance(mesh, trimesh.Trimesh):  # an empty PLY loads as an empty scene
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)

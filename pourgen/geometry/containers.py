@@ -24,6 +24,7 @@ import trimesh
 from pourgen.errors import UserError
 from pourgen.geometry.cavity import VoxelCavity
 from pourgen.geometry.revolve import RevolvedCavity, lip_arc, revolve
+from pourgen.mesh_file import load_mesh
 
 Cavity = Union[RevolvedCavity, VoxelCavity]
 
@@ -229,7 +230,7 @@ BUILDERS = {
 
 def _load_mesh_file(path: Path, scale: float) -> trimesh.Trimesh:
     try:
-        loaded = trimesh.load(str(path), force="mesh", process=True)
+        loaded = load_mesh(path, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise UserError(f"cannot read mesh {path}: {exc}") from exc
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:

@@ -144,10 +144,10 @@ def load_ply(path: Path, closed: bool) -> MeshData:
         if len(faces) and int(faces.max()) >= len(vertices):
             raise RecordError(f"corrupt mesh {path}: a face indexes a missing vertex")
         return mesh_from_arrays(vertices, faces, closed, normals)
-    import trimesh
+    from pourgen.mesh_file import load_mesh
 
     try:
-        mesh = trimesh.load(path, file_type="ply", process=False, force="mesh")
+        mesh = load_mesh(path, "ply", process=False, force="mesh")
     except Exception as exc:  # trimesh raises many types for malformed files
         raise RecordError(f"cannot read mesh {path}: {exc}") from None
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))

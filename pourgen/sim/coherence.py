@@ -28,6 +28,7 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
+from pourgen.mesh_file import load_mesh
 from pourgen.sim.voxelize import BodyGrid, body_grid
 
 VOXEL_M = 0.002
@@ -175,7 +176,7 @@ def liquid_coherence(liquid_paths: list[Path], bodies: list[tuple[Body, list[np.
     """:func:`coherence` of each frame's liquid PLY; bodies: (body, its (4, 4) pose per frame)."""
     out = []
     for k, path in enumerate(liquid_paths):
-        mesh = trimesh.load(Path(path), file_type="ply", process=False)
+        mesh = load_mesh(Path(path), "ply", process=False)
         out.append(coherence(fill_mesh(mesh), [(b, poses[k]) for b, poses in bodies], floor_z_m))
     return out
 
