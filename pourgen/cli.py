@@ -327,7 +327,7 @@ def validate(case, out_dir, size, arch) -> None:
 def preview(record, out_file) -> None:
     """A quick look at a record: a shaded video of a simulation's meshes; for a render, its
     rgb-beside-labels video (.mp4) or a contact sheet (.png)."""
-    from pourgen.records import read_meta
+    from pourgen.records import inside, read_meta
 
     record_dir, out = _dir(record), Path(out_file)
     meta = read_meta(record_dir)
@@ -338,8 +338,9 @@ def preview(record, out_file) -> None:
     elif "render_id" in meta:
         import shutil
 
+        clip = inside(record_dir, "preview.mp4", "record file")  # (not a symlink out of the record)
         out.parent.mkdir(parents=True, exist_ok=True)
-        written = shutil.copyfile(record_dir / "preview.mp4", out)
+        written = shutil.copyfile(clip, out)
     else:
         written = stage("pourgen.preview", "preview_simulation")(record_dir, out)
     click.echo(f"wrote {written}")

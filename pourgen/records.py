@@ -4,6 +4,11 @@ A record is one folder. Its ``meta.json`` is written last and atomically (tempor
 name, fsync, rename): its presence means the record is complete. Readers refuse
 incomplete or corrupt records with a :class:`RecordError` naming the folder and the
 problem. Layouts are documented in ``docs/dev/CONTRACTS.md``.
+
+Datasets are shared, so every path read from one (an index entry's ``path``, a record's
+files, a render's ``sim_path``) is followed only where it stays inside the folder it
+belongs to (:func:`inside`): an absolute path, a ``..`` or a symlink that leads out is
+refused (docs/security.md).
 """
 
 from __future__ import annotations
@@ -50,6 +55,45 @@ VOLUME_COLUMNS = ("frame", "t_s", "pourer_m3", "target_m3", "flight_m3", "spille
 
 class RecordError(UserError):
     """A record that is missing, incomplete or corrupt."""
+
+
+def inside(root: Path, relative: str | Path, what: str) -> Path:
+    """``root / relative``, when it lies inside ``root`` once both are resolved (``..``
+    and symlinks followed); a RecordError naming ``what`` for an absolute path or one that
+    leads out. The path returned is the joined one, as given (not resolved)."""
+    _check_inside(os.fspath(root), os.fspath(relative), what, {})
+    return Path(root) / relative
+
+
+def _check_inside(root: str, relative: str, what: str, resolved: dict[str, str]) -> None:
+    """:func:`inside` on strings. ``resolved`` holds the real paths of ``root`` and of
+    the folders above the paths checked so far: an index of 10,000 lines under a few
+    folders costs one ``lstat`` a line, not a walk of every folder of every path."""
+    if os.path.isabs(relative):
+        raise RecordError(f"refusing {what} {relative!r}: an absolute path (paths in a dataset "
+                          f"are relative to its folder {root})")
+    if "" not in resolved:
+        resolved[""] = os.path.realpath(root)
+    real_root = resolved[""]
+    if os.pardir in relative.split(os.sep):  # (a symlink before a ".." changes where it leads)
+        real = os.path.realpath(os.path.join(real_root, relative))
+    else:
+        head, tail = os.path.split(os.path.normpath(relative))
+        if head not in resolved:
+            resolved[head] = os.path.realpath(os.path.join(real_root, head))
+        real = resolved[head] if tail == os.curdir else os.path.join(resolved[head], tail)
+        if os.path.islink(real):
+            real = os.path.realpath(real)
+    if real != real_root and not real.startswith(real_root.rstrip(os.sep) + os.sep):
+        raise RecordError(f"refusing {what} {relative!r}: it leads outside {real_root} (to {real})")
+
+
+def plain_name(name: str, what: str) -> str:
+    """``name`` when it is one file or folder name (no separator, not ``.`` or ``..``,
+    no leading dot), as ids must be: they name files and folders."""
+    if not name or name.startswith(".") or any(c in name for c in "/\\\0"):
+        raise RecordError(f"refusing {what} {name!r}: not a plain file name")
+    return name
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -127,7 +171,7 @@ def read_meta(record_dir: Path) -> dict[str, Any]:
     path = record_dir / META_NAME
     if not path.is_file():
         raise RecordError(f"incomplete record {record_dir}: no {META_NAME} (rerun the stage to finish it)")
-    meta = read_json(path)
+    meta = read_json(inside(record_dir, META_NAME, "record file"))
     if not isinstance(meta, dict):
         raise RecordError(f"corrupt record {record_dir}: {META_NAME} is not a JSON object")
     return meta
@@ -176,8 +220,10 @@ class SimulationRecord:
         meta = read_meta(path)
         _require(meta, cls.REQUIRED, path)
         for name in ("poses.json", "volumes.csv"):
-            if not (path / name).is_file():
+            if not inside(path, name, "record file").is_file():
                 raise RecordError(f"corrupt simulation record {path}: missing {name}")
+        for name in meta["containers"]:
+            plain_name(str(name), f"container name in {path / META_NAME}")
         return cls(path, meta)
 
     @property
@@ -193,19 +239,19 @@ class SimulationRecord:
         return float(self.meta["fps"])
 
     def liquid_path(self, frame: int) -> Path:
-        path = self.path / "liquid" / frame_name(frame, "ply")
+        path = inside(self.path, f"liquid/{frame_name(frame, 'ply')}", "record file")
         if not path.is_file():
             raise RecordError(f"corrupt simulation record {self.path}: missing liquid/{path.name}")
         return path
 
     def container_path(self, name: str) -> Path:
-        path = self.path / "containers" / f"{name}.ply"
+        path = inside(self.path, f"containers/{plain_name(name, 'container name')}.ply", "record file")
         if not path.is_file():
             raise RecordError(f"corrupt simulation record {self.path}: missing containers/{name}.ply")
         return path
 
     def poses(self) -> dict[str, list[list[list[float]]]]:
-        poses = read_json(self.path / "poses.json")
+        poses = read_json(inside(self.path, "poses.json", "record file"))
         for name in self.meta["containers"]:
             if name not in poses or len(poses[name]) != self.frames:
                 raise RecordError(
@@ -215,7 +261,7 @@ class SimulationRecord:
 
     def volumes(self) -> list[dict[str, float]]:
         """One dict per frame: the :data:`VOLUME_COLUMNS`, then any later columns."""
-        with open(self.path / "volumes.csv", newline="", encoding="utf-8") as f:
+        with open(inside(self.path, "volumes.csv", "record file"), newline="", encoding="utf-8") as f:
             rows = list(csv.DictReader(f))
         if not rows or tuple(rows[0].keys())[: len(VOLUME_COLUMNS)] != VOLUME_COLUMNS:
             raise RecordError(f"corrupt simulation record {self.path}: volumes.csv columns must start "
@@ -258,7 +304,36 @@ class RenderRecord:
 
     def frame_path(self, kind: str, frame: int) -> Path:
         """Path of frame ``frame`` of ``kind`` in {"rgb", "labels", "depth"}."""
-        return self.path / kind / frame_name(frame, "png")
+        return inside(self.path, f"{kind}/{frame_name(frame, 'png')}", "record file")
+
+    def sim_dir(self, roots: list[Path]) -> Path:
+        """The SimulationRecord folder this sequence was rendered from (``sim_path``,
+        relative to this record), refused unless it lies inside one of ``roots`` (the
+        dataset folder and where it took its simulations from: :func:`simulation_roots`)."""
+        relative = self.meta.get("sim_path")
+        if not isinstance(relative, str):
+            raise RecordError(f"corrupt record {self.path}: {META_NAME} lacks sim_path")
+        path = self.path / relative
+        real = path.resolve()
+        if not any(real.is_relative_to(Path(root).resolve()) for root in roots):
+            raise RecordError(f"refusing sim_path {relative!r} of {self.path}: it leads outside "
+                              f"{' and '.join(str(Path(r).resolve()) for r in roots)} (to {real})")
+        return path
+
+
+def simulation_roots(dataset_dir: Path) -> list[Path]:
+    """Where a dataset's sequences may find their simulations (what a render's
+    ``sim_path`` may lead into): the dataset folder; the dataset its config took them from
+    (``[sim] from``, ``sims_from`` in ``dataset.json``) when that is a dataset folder; the
+    SimulationRecords ``pourgen render`` was given (``sims``) that are complete records."""
+    dataset_dir = Path(dataset_dir)
+    info = read_json(dataset_dir / DATASET_NAME)
+    roots = [dataset_dir]
+    other = info.get("sims_from")
+    if isinstance(other, str) and (Path(other) / DATASET_NAME).is_file() and (Path(other) / "sims").is_dir():
+        roots.append(Path(other))
+    roots += [Path(s) for s in info.get("sims", []) if isinstance(s, str) and is_complete(Path(s))]
+    return roots
 
 
 class DatasetIndex:
@@ -271,6 +346,10 @@ class DatasetIndex:
     the whole index (:meth:`entries`, once per run) took 0.1-0.7 s there, :meth:`finalize`
     0.5-1.2 s. A crash mid-write can leave at most a final line without its newline:
     readers ignore it and the next append cuts it off.
+    :meth:`entries` refuses a line whose ``path`` leads outside the dataset folder
+    (absolute, ``..``, a symlink) or whose ``render_id`` is not a plain name; the check
+    costs one ``lstat`` a line (10,000 lines: 0.42-0.46 s of CPU against 0.12-0.13 s
+    without it).
     :meth:`finalize` rewrites the file atomically sorted by ``render_id`` so the same set
     of sequences gives the same bytes, whatever order jobs finished in.
     """
@@ -291,6 +370,7 @@ class DatasetIndex:
     def entries(self) -> list[dict[str, Any]]:
         """Entries in file order; a later line for the same ``render_id`` replaces an earlier one."""
         by_id: dict[str, dict[str, Any]] = {}
+        root, resolved = os.fspath(self.dataset_dir), {}  # (real folders, for _check_inside)
         for number, line in enumerate(self._complete_text().splitlines(), start=1):
             if not line.strip():
                 continue
@@ -301,6 +381,9 @@ class DatasetIndex:
             missing = [k for k in self.REQUIRED if k not in entry]
             if missing:
                 raise RecordError(f"corrupt {self.path} line {number}: lacks {', '.join(missing)}")
+            where = f"{self.path} line {number}:"
+            plain_name(str(entry["render_id"]), f"{where} render_id")
+            _check_inside(root, str(entry["path"]), f"{where} path", resolved)
             by_id[entry["render_id"]] = entry
         return list(by_id.values())
 

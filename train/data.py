@@ -33,7 +33,7 @@ import torch
 from torch.utils.data import Dataset, Sampler
 
 from pourgen.errors import UserError
-from pourgen.records import INDEX_NAME, VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, DatasetIndex
+from pourgen.records import INDEX_NAME, VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, DatasetIndex, inside
 from pourgen.records import VISIBLE_TARGET as _VISIBLE_TARGET
 
 TASKS = ("detection", "tracking")
@@ -52,11 +52,13 @@ class Sequence:
     negative: bool
 
     def frame_path(self, kind: str, frame: int) -> Path:
-        return self.path / kind / f"{frame:05d}.png"
+        """The frame's PNG, refused (RecordError) where a symlink leads out of the record."""
+        return inside(self.path, f"{kind}/{frame:05d}.png", "record file")
 
 
 def read_sequences(dataset_dir: Path) -> list[Sequence]:
-    """The sequences of ``dataset_dir``'s index, sorted by render id."""
+    """The sequences of ``dataset_dir``'s index, sorted by render id (an index entry that
+    leads outside the dataset folder is refused: :meth:`DatasetIndex.entries`)."""
     dataset_dir = Path(dataset_dir)
     if not (dataset_dir / INDEX_NAME).is_file():
         raise UserError(f"no dataset at {dataset_dir}: {INDEX_NAME} not found (run pourgen generate)")

@@ -107,13 +107,14 @@ def plan_renders(seed: int, render: RenderConfig, sims: list[SimSource]) -> list
 def sims_from_dataset(dataset: Path, variants: tuple[str, ...] = ("all",)) -> list[SimSource]:
     """The complete simulations of the dataset folder ``dataset`` (only read) whose ids
     match ``variants`` (patterns; "all": every one), sorted by id."""
-    from pourgen.records import DATASET_NAME, SimulationRecord, is_complete
+    from pourgen.records import DATASET_NAME, SimulationRecord, inside, is_complete
 
     dataset = Path(dataset).expanduser().resolve()
     if not (dataset / DATASET_NAME).is_file() or not (dataset / "sims").is_dir():
         raise UserError(f"sim.from = {str(dataset)!r}: not a dataset folder (no {DATASET_NAME} and sims/)")
     found = {}
     for folder in sorted((dataset / "sims").iterdir()):
+        inside(dataset, folder.relative_to(dataset), "simulation folder")  # (no symlink out of it)
         if is_complete(folder):
             found[SimulationRecord.open(folder).sim_id] = str(folder)
     if "all" in variants:

@@ -38,8 +38,10 @@ from pourgen.records import (
     RenderRecord,
     SimulationRecord,
     atomic_write_text,
+    inside,
     is_complete,
     read_json,
+    simulation_roots,
 )
 
 REPORT_DIR = "report"
@@ -73,7 +75,7 @@ def write_report(dataset_dir: Path, out_dir: Path | None = None) -> Path:
     out_dir = Path(out_dir) if out_dir else dataset_dir / REPORT_DIR
     info = read_json(dataset_dir / DATASET_NAME)
     renders = [(entry, RenderRecord.open(dataset_dir / entry["path"])) for entry in DatasetIndex(dataset_dir)]
-    sims = _simulations(dataset_dir, [record for _, record in renders])
+    sims = _simulations(dataset_dir, [record for _, record in renders], simulation_roots(dataset_dir))
     try:
         (out_dir / "strips").mkdir(parents=True, exist_ok=True)
         strips = {record.render_id: _strip(record, out_dir) for _, record in renders}
@@ -88,14 +90,15 @@ def write_report(dataset_dir: Path, out_dir: Path | None = None) -> Path:
     return path
 
 
-def _simulations(dataset_dir: Path, renders: list[RenderRecord]) -> list[SimulationRecord]:
+def _simulations(dataset_dir: Path, renders: list[RenderRecord], roots: list[Path]) -> list[SimulationRecord]:
     """The complete simulations of the dataset: its own ``sims/`` and those its sequences
-    were rendered from (a re-render dataset's live in another folder), by id."""
-    folders = {p.resolve() for p in (dataset_dir / "sims").glob("*") if is_complete(p)}
+    were rendered from (a re-render dataset's live in another folder: one of ``roots``), by id."""
+    own = [inside(dataset_dir, p.relative_to(dataset_dir), "simulation folder")
+           for p in (dataset_dir / "sims").glob("*")]
+    folders = {p.resolve() for p in own if is_complete(p)}
     for record in renders:
-        sim_path = record.meta.get("sim_path")
-        if sim_path and is_complete(record.path / sim_path):
-            folders.add((record.path / sim_path).resolve())
+        if record.meta.get("sim_path") and is_complete(sim := record.sim_dir(roots)):
+            folders.add(sim.resolve())
     sims = {}
     for folder in sorted(folders):
         sim = SimulationRecord.open(folder)
