@@ -47,10 +47,10 @@ import numpy as np
 from pourgen.errors import UserError
 from pourgen.records import read_json, write_json
 from train.budget import update_budget
+from train.checkpoint import load_checkpoint
 from train.config import config_from_dict, load_train_config, resolve_time_spans
 from train.data import read_sequences, sequence_fps
 from train.evaluate import evaluate
-from train.checkpoint import load_checkpoint
 from train.loop import train
 from train.models import MODELS, TASKS
 from train.plots import plot_curves

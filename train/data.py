@@ -163,7 +163,8 @@ def shrink_labels(lab: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """RGBA labels (H, W, 4) uint8 at ``size`` = (W, H): each of R, G, B (pourer, target,
     liquid; > 0 where present) is set (255) where it covers at least half of the new
     pixel's area, and A (the visible class) is visible liquid where that covers at least
-    half of it, else the class covering most of it (the lower class value on a tie). Growing, nearest neighbour (every new pixel lies in one old)."""
+    half of it, else the class covering most of it (the lower class value on a tie).
+    Growing, nearest neighbour (every new pixel lies in one old)."""
     if (lab.shape[1], lab.shape[0]) == tuple(size):
         return lab
     if size[0] > lab.shape[1] or size[1] > lab.shape[0]:

@@ -4,7 +4,8 @@
   liquid (the task's target), then ``optim.full_steps`` on full images. The crop-phase
   weights are kept as ``crop.pt``.
 - ``lstm``: initialised from a crop-trained ``cnn``'s trained (not averaged) weights
-  (``optim.init_from``, or one trained first under ``OUT/cnn_crop``), then ``optim.full_steps`` iterations as it is tested:
+  (``optim.init_from``, or one trained first under ``OUT/cnn_crop``), then
+  ``optim.full_steps`` iterations as it is tested:
   ``optim.streams`` lanes each play whole training sequences from frame 0
   (:class:`train.data.SequenceStreams`), ``optim.batch`` of them (a group) trained per
   iteration in turn, ``optim.unroll`` frames each; each group's LSTM state and the

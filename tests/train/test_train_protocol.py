@@ -4,13 +4,13 @@ validation pours, the test pours scored once per configuration (the guard)."""
 import json
 
 import pytest
+from train_synthetic import write_synthetic_dataset
 
 from pourgen.errors import UserError
 from train.compare import main as compare_main
 from train.data import read_sequences
 from train.evaluate import LEDGER, evaluate, fingerprint, read_test_scorings
 from train.loop import load_checkpoint, train
-from train_synthetic import write_synthetic_dataset
 
 SEALED = {
     "threads": 1,
