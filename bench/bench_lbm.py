@@ -162,6 +162,8 @@ def child(args) -> dict:
     plain_rate, plain_cpu = mlups(ti, plain, args.seconds)
     loop3d = plain.loop3d
     del plain
+    if args.tile is not None:
+        extra["tile"] = args.tile
     def scene(units):
         """A pool 0.6 deep with a column 0.9 high in one corner."""
         sim = S.FreeSurfaceLBM(units, arch=arch, **extra)
@@ -220,11 +222,13 @@ def checkout_of_commit(repo: Path, commit: str, workdir: Path) -> Path | None:
     return dest
 
 
-def run_child(src: Path, mode: str, args, soa=None) -> dict:
+def run_child(src: Path, mode: str, args, soa=None, tile=None) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", mode, "--arch", args.arch,
            "--n", str(args.n), "--seconds", str(args.seconds), "--loop", args.loop]
     if soa is not None:
         cmd += ["--soa", str(int(soa))]
+    if tile is not None:
+        cmd += ["--tile", str(tile)]
     env = dict(os.environ, PYTHONPATH=str(src))
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -258,6 +262,7 @@ def main() -> None:
     parser.add_argument("--child", choices=["triad", "lbm"], default=None,
                         help=argparse.SUPPRESS)
     parser.add_argument("--soa", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--tile", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(rest)
     if args.child:
         print(json.dumps(child(args)))
@@ -265,6 +270,8 @@ def main() -> None:
 
     repo = HERE.parent
     variants = {"cell-major": (repo, False), "direction-major": (repo, True)}
+    # the free-surface step swept densely (every cell, a launch per pass), as before active tiles
+    dense_soa = {"cpu": False}.get(args.arch, None)
     with tempfile.TemporaryDirectory() as tmp:
         if args.baseline is not None:
             if not (args.baseline / "pourgen" / "sim" / "kernels.py").is_file():
@@ -292,6 +299,7 @@ def main() -> None:
                 triads["c"].append(c_run(threads))
             for name, (src, soa) in variants.items():
                 figures[name].append(run_child(src, "lbm", args, soa))
+            figures.setdefault("dense", []).append(run_child(repo, "lbm", args, dense_soa, tile=0))
             load = os.getloadavg()[0]
             print(f"round {r + 1}/{args.rounds}: triad taichi {t['taichi_triad_gb_s']:.1f}"
                   + (f", C {triads['c'][-1]:.1f}" if triads["c"] else "") + " GB/s; "
@@ -369,6 +377,12 @@ def main() -> None:
         out["memory_bandwidth_c_triad_gb_s"] = (
             bw_c, "GB/s", f"C triad (cc -O3 -march=native -fopenmp, {os.cpu_count()} threads) "
             f"on 3 x 256 MB float32, median of {args.rounds} interleaved rounds")
+    dense_fs = med("dense", "free_surface")
+    print(f"free surface, active tiles against the dense sweep: {fs / dense_fs:.2f} x "
+          f"({dense_fs:.1f} MLUPS dense)")
+    out["lbm_free_surface_tiled_vs_dense"] = (
+        fs / dense_fs, "ratio", f"the same free-surface step swept densely (every cell, a launch per "
+        f"pass: main before active tiles), same rounds ({dense_fs:.1f} MLUPS), {where}")
     if "baseline" in variants:
         base_plain, base_fs = med("baseline", "plain"), med("baseline", "free_surface")
         out["lbm_plain_vs_baseline"] = (plain / base_plain, "ratio", (

@@ -170,6 +170,13 @@ def _smoothed(i, phi: ti.template(), smooth: ti.template(), stamp: ti.template()
     return v
 
 
+@ti.func
+def collect_at(i, j, k, flag: ti.template(), cells: ti.template(), count: ti.template()):
+    """List padded cell (i, j, k) in cells[0 : count[0]] if it is an interface cell."""
+    if flag[i, j, k] & L.INTERFACE:
+        cells[ti.atomic_add(count[0], 1)] = (i * flag.shape[1] + j) * flag.shape[2] + k
+
+
 @ti.kernel
 def collect_interface(flag: U8, cells: I32, count: I32, loop3d: ti.template()):
     """The interface cells' linear padded indices into cells[0 : count[0]] (in no fixed
@@ -181,13 +188,28 @@ def collect_interface(flag: U8, cells: I32, count: I32, loop3d: ti.template()):
     s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, s[0] - 1), (1, s[1] - 1), (1, s[2] - 1)):
-            if flag[i, j, k] & L.INTERFACE:
-                cells[ti.atomic_add(count[0], 1)] = (i * s[1] + j) * s[2] + k
+            collect_at(i, j, k, flag, cells, count)
     else:
         for i, j in ti.ndrange((1, s[0] - 1), (1, s[1] - 1)):
             for k in range(1, s[2] - 1):
-                if flag[i, j, k] & L.INTERFACE:
-                    cells[ti.atomic_add(count[0], 1)] = (i * s[1] + j) * s[2] + k
+                collect_at(i, j, k, flag, cells, count)
+
+
+@ti.func
+def mark_near_at(t, flag: ti.template(), cells: ti.template(), near: ti.template(),
+                 count: ti.template(), stamp: ti.template(), sid, periodic: ti.template()):
+    """List (and stamp ``sid``) the non-solid cells around the t-th interface cell that no
+    other has listed yet (one iteration of :func:`mark_near`)."""
+    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
+    n = s - 2
+    c = _cell(cells[t], s)
+    for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+        idx = _index(c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+        # the padding is solid; a plain read first spares most atomics (a near cell
+        # is seen from up to 27 interface cells)
+        if (flag[idx] & L.SOLID) == 0 and stamp[idx] != sid:
+            if ti.atomic_max(stamp[idx], sid) != sid:
+                near[ti.atomic_add(count[1], 1)] = (idx[0] * s[1] + idx[1]) * s[2] + idx[2]
 
 
 @ti.kernel
@@ -201,17 +223,27 @@ def mark_near(flag: U8, cells: I32, near: I32, count: I32, stamp: I32, sid: ti.i
     Y, Z) int32, below sid everywhere before the call.
     """
     count[1] = 0
+    for t in range(count[0]):
+        mark_near_at(t, flag, cells, near, count, stamp, sid, periodic)
+
+
+@ti.func
+def smooth_at(t, flag: ti.template(), phi: ti.template(), near: ti.template(),
+              smooth: ti.template(), periodic: ti.template()):
+    """S phi at the t-th near cell (one iteration of :func:`smooth_fill`)."""
     s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
     n = s - 2
-    for t in range(count[0]):
-        c = _cell(cells[t], s)
+    c = _cell(near[t], s)
+    acc = 0.0
+    if _open_around(c, s, flag):  # unrolled, the neighbours read directly
         for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-            idx = _index(c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
-            # the padding is solid; a plain read first spares most atomics (a near cell
-            # is seen from up to 27 interface cells)
-            if (flag[idx] & L.SOLID) == 0 and stamp[idx] != sid:
-                if ti.atomic_max(stamp[idx], sid) != sid:
-                    near[ti.atomic_add(count[1], 1)] = (idx[0] * s[1] + idx[1]) * s[2] + idx[2]
+            acc += _weight(dx, dy, dz) * phi[c + ti.Vector([dx, dy, dz])]
+    else:  # walls mirror the liquid: the loop with stand-ins (the same sum in the same
+        # order where no wall is near)
+        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            src, _ = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+            acc += _weight(dx, dy, dz) * phi[src]
+    smooth[c] = acc / 64.0
 
 
 @ti.kernel
@@ -222,20 +254,34 @@ def smooth_fill(flag: U8, phi: F32, near: I32, count: I32, smooth: F32,
     smooth: (X, Y, Z) float32, written there only (elsewhere S phi = phi,
     :func:`_smoothed`).
     """
+    for t in range(count[1]):
+        smooth_at(t, flag, phi, near, smooth, periodic)
+
+
+@ti.func
+def normal_at(t, flag: ti.template(), phi: ti.template(), near: ti.template(),
+              smooth: ti.template(), stamp: ti.template(), sid, normal: ti.template(),
+              periodic: ti.template()):
+    """The unit normal at the t-th near cell (one iteration of :func:`normals`)."""
     s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
     n = s - 2
-    for t in range(count[1]):
-        c = _cell(near[t], s)
-        acc = 0.0
-        if _open_around(c, s, flag):  # unrolled, the neighbours read directly
-            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-                acc += _weight(dx, dy, dz) * phi[c + ti.Vector([dx, dy, dz])]
-        else:  # walls mirror the liquid: the loop with stand-ins (the same sum in the same
-            # order where no wall is near)
-            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-                src, _ = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
-                acc += _weight(dx, dy, dz) * phi[src]
-        smooth[c] = acc / 64.0
+    c = _cell(near[t], s)
+    g = ti.Vector([0.0, 0.0, 0.0])
+    if _open_around(c, s, flag):
+        for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+            if ti.static(dx != 0 or dy != 0 or dz != 0):  # the centre's weight is 0
+                o = ti.Vector([dx, dy, dz])
+                g += (_weight(dx, dy, dz) / 32.0 * _smoothed(c + o, phi, smooth, stamp, sid)) * o
+    else:
+        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            o = ti.Vector([dx, dy, dz])
+            src, _ = _stand_in(flag, c[0], c[1], c[2], o, n, periodic)
+            g += (_weight(dx, dy, dz) / 32.0 * _smoothed(src, phi, smooth, stamp, sid)) * o
+    norm = g.norm()
+    nv = ti.Vector([0.0, 0.0, 0.0])
+    if norm > GRAD_MIN:
+        nv = -g / norm
+    normal[c] = nv
 
 
 @ti.kernel
@@ -247,26 +293,29 @@ def normals(flag: U8, phi: F32, near: I32, count: I32, smooth: F32, stamp: I32, 
     near cells (zero where the fill around is uniform), the only cells
     :func:`curvatures` reads.
     """
+    for t in range(count[1]):
+        normal_at(t, flag, phi, near, smooth, stamp, sid, normal, periodic)
+
+
+@ti.func
+def curvature_at(t, flag: ti.template(), cells: ti.template(), normal: ti.template(),
+                 curv: ti.template(), periodic: ti.template()):
+    """kappa at the t-th interface cell (one iteration of :func:`curvatures`)."""
     s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
     n = s - 2
-    for t in range(count[1]):
-        c = _cell(near[t], s)
-        g = ti.Vector([0.0, 0.0, 0.0])
-        if _open_around(c, s, flag):
-            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-                if ti.static(dx != 0 or dy != 0 or dz != 0):  # the centre's weight is 0
-                    o = ti.Vector([dx, dy, dz])
-                    g += (_weight(dx, dy, dz) / 32.0 * _smoothed(c + o, phi, smooth, stamp, sid)) * o
-        else:
-            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-                o = ti.Vector([dx, dy, dz])
-                src, _ = _stand_in(flag, c[0], c[1], c[2], o, n, periodic)
-                g += (_weight(dx, dy, dz) / 32.0 * _smoothed(src, phi, smooth, stamp, sid)) * o
-        norm = g.norm()
-        nv = ti.Vector([0.0, 0.0, 0.0])
-        if norm > GRAD_MIN:
-            nv = -g / norm
-        normal[c] = nv
+    c = _cell(cells[t], s)
+    kappa = 0.0
+    if _open_around(c, s, flag):
+        for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
+            if ti.static(dx != 0 or dy != 0 or dz != 0):
+                nv = normal[c + ti.Vector([dx, dy, dz])]
+                kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
+    else:
+        for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
+            src, flip = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
+            nv = normal[src] * flip
+            kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
+    curv[c] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
 
 
 @ti.kernel
@@ -278,22 +327,8 @@ def curvatures(flag: U8, cells: I32, count: I32, normal: V3, curv: F32,
     normal: after :func:`normals`; curv: (X, Y, Z) float32, written at interface cells
     only (the only cells whose gas density reads it).
     """
-    s = ti.Vector([flag.shape[0], flag.shape[1], flag.shape[2]])
-    n = s - 2
     for t in range(count[0]):
-        c = _cell(cells[t], s)
-        kappa = 0.0
-        if _open_around(c, s, flag):
-            for dx, dy, dz in ti.static(ti.ndrange((-1, 2), (-1, 2), (-1, 2))):
-                if ti.static(dx != 0 or dy != 0 or dz != 0):
-                    nv = normal[c + ti.Vector([dx, dy, dz])]
-                    kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
-        else:
-            for dx, dy, dz in ti.ndrange((-1, 2), (-1, 2), (-1, 2)):
-                src, flip = _stand_in(flag, c[0], c[1], c[2], ti.Vector([dx, dy, dz]), n, periodic)
-                nv = normal[src] * flip
-                kappa += _weight(dx, dy, dz) / 32.0 * (dx * nv[0] + dy * nv[1] + dz * nv[2])
-        curv[c] = ti.min(ti.max(kappa, -KAPPA_MAX), KAPPA_MAX)
+        curvature_at(t, flag, cells, normal, curv, periodic)
 
 
 class Scratch:

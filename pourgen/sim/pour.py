@@ -151,7 +151,7 @@ def pose_updates_per_frame(scene: PourScene, dx_m: float, fps: int) -> int:
 class _Run:
     """A scene in the solver, with the masks that sort the liquid into the four volumes."""
 
-    def __init__(self, scene: PourScene, preset: Preset, config: SimConfig):
+    def __init__(self, scene: PourScene, preset: Preset, config: SimConfig, tile: int | None = None):
         from pourgen.sim.solver import FreeSurfaceLBM
 
         fps = config.fps
@@ -159,7 +159,8 @@ class _Run:
         self.units, self.steps_per_frame = frame_units(scene, preset, fps, config.surface_tension_n_m)
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
-        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky)
+        s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky,
+                           tile=tile)
         pourer_solid = collision_mesh(scene.pourer, preset)
         self.target_solid = collision_mesh(scene.target, preset)
         s.add_static_obstacle(self.target_solid, scene.target_pose)

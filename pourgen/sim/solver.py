@@ -57,7 +57,9 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 
 from pourgen.sim import curvature as C  # noqa: E402  (after the taichi check)
 from pourgen.sim import kernels as K  # noqa: E402
+from pourgen.sim import step as S  # noqa: E402
 from pourgen.sim import taichi_frontend  # noqa: E402
+from pourgen.sim import tiles as T  # noqa: E402
 
 ARCHES = ("auto", "cpu", "cuda", "vulkan")
 _TAICHI_ARCH: str | None = None
@@ -161,12 +163,16 @@ class FreeSurfaceLBM:
         soa: distributions direction-major (True: 19 arrays of cells, so neighbouring
             threads of a GPU read neighbouring addresses) or cell-major (False: one
             76-byte record per cell); None takes :data:`SOA_BY_ARCH` of the arch.
+        tile: edge in cells of the active tiles the free-surface step sweeps
+            (:mod:`pourgen.sim.tiles`: one launch a step over the cells near the liquid);
+            0 sweeps every cell, a launch per pass, as the plain step does. The two give
+            bit-identical fields. None takes :data:`pourgen.sim.tiles.DEFAULT_TILE`.
     """
 
     def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
                  smagorinsky: float = 0.1, free_surface: bool = True,
                  periodic: tuple = (False, False, False), loop3d: bool | None = None,
-                 soa: bool | None = None):
+                 soa: bool | None = None, tile: int | None = None):
         if not smagorinsky >= 0:
             raise UserError(f"smagorinsky constant must be >= 0, got {smagorinsky}")
         if len(periodic) != 3:
@@ -174,6 +180,10 @@ class FreeSurfaceLBM:
         self.arch = ensure_taichi(arch)
         self.loop3d = self.arch != "cpu" if loop3d is None else bool(loop3d)
         self.soa = SOA_BY_ARCH.get(self.arch, True) if soa is None else bool(soa)
+        tile = T.DEFAULT_TILE if tile is None else int(tile)
+        if tile < 0:
+            raise UserError(f"tile edge must be >= 0 cells (0 = dense), got {tile}")
+        self.tile = tile if free_surface else 0
         self.units = units
         self.origin_m = np.asarray(origin_m, dtype=np.float64).reshape(3)
         self.smagorinsky = float(smagorinsky)
@@ -186,8 +196,9 @@ class FreeSurfaceLBM:
         # surface tension (lattice) acts only at a free surface
         self._sigma = float(units.surface_tension_lattice) if self.free_surface else 0.0
         nx, ny, nz = self.shape
-        fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa)
+        fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa, self.tile)
         weakref.finalize(self, _release_fields, fields)
+        self._fields = fields
         self._f = fields.f
         self._flag, self._obst, self._transit = fields.flag, fields.obst, fields.transit
         self._bulk = fields.bulk
@@ -321,6 +332,7 @@ class FreeSurfaceLBM:
         for f in self._f:
             K.init_equilibrium(f, self._rho)
         self._cur = 0
+        self._retile()
         self._mass0 = self.total_mass()
 
     def _pad(self, a: np.ndarray, value, dtype) -> np.ndarray:
@@ -345,6 +357,32 @@ class FreeSurfaceLBM:
             above = above + np.where(wet, f, 0.0)
         return rho
 
+    def _retile(self) -> None:
+        """List the active tiles from every cell (after the fields changed outside a step)."""
+        if self.tile:
+            ts = self._fields.tiles
+            T.mark_all(self._flag, self._mass, ts.mark, ts.tiles, ts.count, ts.size, self.periodic)
+
+    def active_mask(self) -> np.ndarray:
+        """(nx, ny, nz) bool: the cells the next step sweeps (all of them when dense)."""
+        self._start()
+        if not self.tile:
+            return np.ones(self.shape, dtype=bool)
+        ts = self._fields.tiles
+        out = np.zeros(self.shape, dtype=np.uint8)
+        T.active_mask(ts.mark, ts.tiles, ts.count, ts.size, out)
+        return out.astype(bool)
+
+    def _tiled_step(self):
+        """The one-launch step kernel from the current buffer (built once per field set)."""
+        key = (self._cur, self.periodic, self._les_c > 0.0, self._sigma > 0.0, self.loop3d)
+        kernels = self._fields.step_kernels
+        if key not in kernels:
+            kernels[key] = S.build_free_surface_step(
+                self._fields, self._f[self._cur], self._f[1 - self._cur], periodic=self.periodic,
+                les=key[2], tension=key[3], loop3d=self.loop3d)
+        return kernels[key]
+
     # ------------------------------------------------------------------ stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` steps. Raises :class:`SimulationBlowUp` naming the step.
@@ -354,6 +392,9 @@ class FreeSurfaceLBM:
         ``MASS_CHECK_EVERY`` steps, so a GPU runs ahead of the host.
         """
         self._start()
+        if self.tile:
+            self._step_tiled(int(n))
+            return
         per = self.periodic
         tension = self._sigma > 0.0
         for _ in range(int(n)):
@@ -374,6 +415,22 @@ class FreeSurfaceLBM:
             self._cur = 1 - self._cur
             self.steps += 1
             if self.free_surface and self.steps % MASS_CHECK_EVERY == 0:
+                self._check_blow_up()
+                self._check_mass()
+        self._check_blow_up()
+
+    def _step_tiled(self, n: int) -> None:
+        """``n`` steps of the one-launch kernel over the active tiles (see :meth:`step`)."""
+        tau0, les_c, g, sigma = self._tau0, self._les_c, self._g, self._sigma
+        kernels = [None, None]
+        for _ in range(n):
+            kern = kernels[self._cur]
+            if kern is None:
+                kern = kernels[self._cur] = self._tiled_step()
+            kern(self.steps + 1, C.Scratch.stamp_id(), tau0, les_c, g, sigma)
+            self._cur = 1 - self._cur
+            self.steps += 1
+            if self.steps % MASS_CHECK_EVERY == 0:
                 self._check_blow_up()
                 self._check_mass()
         self._check_blow_up()
@@ -448,6 +505,7 @@ class FreeSurfaceLBM:
         K.share_held(mv.code, self._flag, self._obst, self._mass, self._massex, per)
         mv.pose = pose
         mv.pose_step = self.steps
+        self._retile()
 
     def obstacle_mask(self, name: str) -> np.ndarray:
         """(nx, ny, nz) bool: the cells obstacle ``name`` covers now."""
@@ -471,7 +529,12 @@ class FreeSurfaceLBM:
         cells that take it in, mass held inside moving walls in the wall cells."""
         self._start()
         out = np.zeros(self.shape, dtype=np.float32)
-        K.effective_mass(self._flag, self._mass, self._massex, out, self.periodic)
+        if self.tile:  # no mass outside the active tiles
+            ts = self._fields.tiles
+            S.effective_mass_tiled(self._flag, self._mass, self._massex, ts.mark, ts.tiles, ts.count,
+                                   ts.size, self.periodic, out)
+        else:
+            K.effective_mass(self._flag, self._mass, self._massex, out, self.periodic)
         return out
 
     def total_mass(self) -> float:
@@ -585,6 +648,7 @@ class FreeSurfaceLBM:
         for name, mv in self._moving.items():
             mv.pose = np.asarray(d[f"pose/{name}"], dtype=np.float64)
             mv.pose_step = int(d[f"pose_step/{name}"])
+        self._retile()
 
 
 @dataclass
@@ -607,6 +671,10 @@ class _Fields:
     normal: object  # (X, Y, Z) x 3 float32 interface normal (curvature scratch)
     curv: object  # (X, Y, Z) float32 interface curvature, 1/cell
     scratch: object  # curvature.Scratch: the curvature passes' cell lists and stamps
+    tiles: object  # tiles.TileSet, or None for a dense solver
+    iparams: object  # (1,) int32: the tiled step's step number
+    fparams: object  # (4,) float32: its tau0, les_c, g, sigma
+    step_kernels: dict  # the tiled step kernels bound to these fields, by settings
 
 
 #: released field sets by padded shape. Taichi compiles a kernel per field it is given
@@ -616,8 +684,8 @@ class _Fields:
 _FIELD_POOL: dict = {}
 
 
-def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
-    key = (shape, soa)
+def _acquire_fields(shape: tuple, soa: bool, tile: int) -> _Fields:
+    key = (shape, soa, tile)
     free = _FIELD_POOL.setdefault(key, [])
     if free:
         return free.pop()
@@ -643,9 +711,13 @@ def _acquire_fields(shape: tuple, soa: bool) -> _Fields:
     fb.dense(ti.ijk, shape).place(normal)
     fb.dense(ti.ijk, shape).place(curv)
     scratch = C.Scratch(fb, shape)
+    tiles = T.TileSet(fb, shape, tile) if tile else None
+    iparams, fparams = ti.field(ti.i32), ti.field(ti.f32)
+    fb.dense(ti.i, 1).place(iparams)
+    fb.dense(ti.i, 4).place(fparams)
     fb.finalize()
     return _Fields(key, tuple(bufs), flag, obst, transit, bulk, mass, massex, phi, rho, wall_u,
-                   bad, normal, curv, scratch)
+                   bad, normal, curv, scratch, tiles, iparams, fparams, {})
 
 
 def _release_fields(fields: _Fields) -> None:
