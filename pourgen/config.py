@@ -115,6 +115,15 @@ def _check(obj: Any, section: str) -> None:
                 raise UserError(f"{where} = {item!r} is out of range: must be {_allowed(f)}")
 
 
+def _liquid_names() -> tuple[str, ...]:
+    from pourgen.liquids import LIQUIDS
+
+    return tuple(LIQUIDS)
+
+
+_LIQUID_NAMES = _liquid_names()
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """How to simulate a pour (SI units)."""
@@ -126,11 +135,32 @@ class SimConfig:
     checkpoint_every: int = setting(30, doc="frames between checkpoints (0: none)", lo=0)
     from_dataset: str = setting("", key="from", doc="a dataset folder to take the simulations from "
                                 "instead of simulating (read only; relative to the config file)")
-    surface_tension_n_m: float = setting(0.072, doc="surface tension of the liquid, N/m "
-                                         "(water 0.072; 0 turns it off)", lo=0.0, hi=1.0)
+    liquid: str = setting("water", doc="the liquid poured: its density, viscosity and surface tension "
+                          "(pourgen.liquids)", choices=_LIQUID_NAMES)
+    surface_tension_n_m: float = setting(-1.0, doc="surface tension of the liquid, N/m (-1: the liquid's, "
+                                         "water 0.072; 0 turns it off)", lo=-1.0, hi=1.0)
 
     def __post_init__(self) -> None:
         _check(self, "sim")
+        sigma = self.surface_tension_n_m
+        if sigma < 0.0 and sigma != -1.0:
+            raise UserError(f"sim.surface_tension_n_m = {sigma!r}: give a value >= 0 N/m, or -1 for the liquid's")
+        if sigma == self._liquid().surface_tension_n_m:
+            # the liquid's own value, written out, is the same config as leaving it unset
+            object.__setattr__(self, "surface_tension_n_m", -1.0)
+
+    def _liquid(self):
+        from pourgen.liquids import get_liquid
+
+        return get_liquid(self.liquid, "sim.liquid")
+
+    def liquid_properties(self):
+        """The :class:`pourgen.liquids.Liquid` simulated: ``liquid``'s, with its surface
+        tension replaced by ``surface_tension_n_m`` when that is set (>= 0)."""
+        liquid = self._liquid()
+        if self.surface_tension_n_m >= 0.0:
+            liquid = dataclasses.replace(liquid, surface_tension_n_m=self.surface_tension_n_m)
+        return liquid
 
 
 @dataclass(frozen=True)
@@ -161,6 +191,11 @@ class RenderConfig:
     environment_rotation_deg: Any = variable(doc="environment turned about the vertical, degrees in [0, 360]")
     exposure_ev: Any = variable(doc="stops over the environment's auto exposure, in [-4, 4]")
     table: Any = variable(doc="table top: wood, laminate, cloth or an index 0-2")
+    liquid: Any = variable(doc="the liquid's look: " + ", ".join(_LIQUID_NAMES) + ", a list or a glob of them "
+                           "(sets ior, absorption_per_m and scattering_per_m unless those are set)")
+    absorption_per_m: Any = variable(doc="optical absorption of the liquid, 1/m: a number (grey) or [r, g, b]")
+    scattering_per_m: Any = variable(doc="reduced optical scattering of the liquid, 1/m: a number (grey) or "
+                                     "[r, g, b]")
 
     def __post_init__(self) -> None:
         _check(self, "render")

@@ -36,6 +36,26 @@ WATER_SURFACE_TENSION_N_M = 0.072
 WATER_DENSITY_KG_M3 = 998.0
 
 
+def relaxation_time(viscosity_m2_s: float, dt_s: float, dx_m: float) -> float:
+    """The BGK/TRT relaxation time of kinematic viscosity ``viscosity_m2_s`` on cells of
+    ``dx_m`` and steps of ``dt_s``: 3 nu dt / dx^2 + 1/2."""
+    return 3.0 * (viscosity_m2_s * dt_s / dx_m**2) + 0.5  # as nu_lattice, to the bit
+
+
+def tau_in_range(tau: float) -> bool:
+    """Whether this relaxation time runs stably and meaningfully (see MIN_TAU_MARGIN, MAX_TAU)."""
+    return MIN_TAU_MARGIN <= tau - 0.5 and tau <= MAX_TAU
+
+
+def stable_presets_hint(taus: dict[str, float], current: str) -> str:
+    """The end of a refusal: which presets (name -> the liquid's relaxation time there)
+    would run the liquid, or that none does."""
+    good = [f"sim.preset={name} (tau {tau:.3g})" for name, tau in taus.items() if name != current and tau_in_range(tau)]
+    if good:
+        return "use " + " or ".join(good)
+    return f"no preset runs it (tau must lie in (0.5, {MAX_TAU:g}]): choose another sim.liquid"
+
+
 @dataclass(frozen=True)
 class Units:
     """Cell size, step and the lattice values of viscosity and gravity.
@@ -174,7 +194,7 @@ class Units:
     @property
     def tau(self) -> float:
         """BGK/TRT relaxation time of the molecular viscosity: 3 nu + 1/2."""
-        return 3.0 * self.nu_lattice + 0.5
+        return relaxation_time(self.viscosity_m2_s, self.dt_s, self.dx_m)
 
     @property
     def gravity_lattice(self) -> float:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
-from pourgen.render import occlusion, shaders
+from pourgen.render import medium, occlusion, shaders
 from pourgen.render.assets import Environment, Material, srgb_to_linear
 from pourgen.render.camera import FAR_M, Camera, look_at, rigid_inverse
 from pourgen.render.gl import create_context
@@ -66,12 +66,20 @@ def rotation_z(angle_deg: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LiquidShading:
-    """Optics of the liquid: index of refraction, Schlick F0 (0: no reflection at all) and
-    whether specular highlights are drawn (a separable additive term)."""
+    """Optics of the liquid: index of refraction, Schlick F0 (0: no reflection at all),
+    whether specular highlights are drawn (a separable additive term), and its optical
+    absorption and reduced scattering coefficients per RGB channel in 1/m (zero: a clear
+    liquid; see :mod:`pourgen.render.medium`)."""
 
     ior: float
     reflectivity: float
     highlights: bool = True
+    absorption_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scattering_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def has_medium(self) -> bool:
+        return medium.has_medium(self.absorption_per_m, self.scattering_per_m)
 
 
 @dataclass(frozen=True)
@@ -596,6 +604,10 @@ class Renderer:
         _set(prog, "u_liquid_shininess", 180.0)
         _set(prog, "u_liquid_specular", 0.9)
         _set(prog, "u_liquid_class", float(VISIBLE_LIQUID))
+        if shading.has_medium:
+            _set(prog, "u_extinction", medium.extinction_per_m(shading.absorption_per_m, shading.scattering_per_m))
+            _set(prog, "u_diffuse_albedo", medium.diffuse_reflectance(shading.absorption_per_m,
+                                                                      shading.scattering_per_m, shading.ior))
         for i, (name, tex) in enumerate([("u_opaque_color", self.opaque_color),
                                          ("u_opaque_distance", self.opaque_distance),
                                          ("u_back", self.back), ("u_env", self.env_texture)]):
@@ -609,7 +621,7 @@ class Renderer:
 
     def _front_program(self, shading: LiquidShading) -> str:
         """The key of the liquid program for ``shading`` (compiled on first use)."""
-        flags = (shading.ior != 1.0, shading.reflectivity > 0.0, bool(shading.highlights))
+        flags = (shading.ior != 1.0, shading.reflectivity > 0.0, bool(shading.highlights), shading.has_medium)
         key = "front:" + "".join("1" if f else "0" for f in flags)
         if key not in self.progs:
             self.progs[key] = self.ctx.program(vertex_shader=shaders.MESH_VS,
@@ -642,8 +654,12 @@ class Renderer:
         if has_liquid:
             self.liquid.upload(liquid)
         casters = [n for n in self.containers if shadow_casters is None or n in shadow_casters]
-        light_matrix = self._shadow_pass(poses, liquid if has_liquid and shading.ior != 1.0 else None, casters)
+        casts = has_liquid and (shading.ior != 1.0 or shading.has_medium)  # an index-matched clear liquid: none
+        light_matrix = self._shadow_pass(poses, liquid if casts else None, casters)
         self.liquid_transmittance = 1.0 - (1.0 - WATER_SHADOW_TRANSMITTANCE) * min(1.0, (shading.ior - 1.0) / 0.33)
+        if shading.has_medium:  # what the liquid's body absorbs and scatters away, too
+            self.liquid_transmittance *= medium.shadow_transmittance(shading.absorption_per_m,
+                                                                     shading.scattering_per_m)
         self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, light_matrix)
         if has_liquid:
             self._liquid_passes(camera, view, proj, shading, liquid.closed)

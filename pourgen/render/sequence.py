@@ -128,7 +128,8 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     renderer.set_table(assets.table_texture(variables.table), assets.TABLE_MATERIALS[assets.TABLES[variables.table]])
     renderer.set_environment(assets.environment(variables.environment))
     video = assets.background_video(variables.background_video)
-    shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights)
+    shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights,
+                            variables.absorption_per_m, variables.scattering_per_m)
     exposure = 2.0 ** variables.exposure_ev
 
     sim_frames = list(range(0, scene.frames, frame_stride))

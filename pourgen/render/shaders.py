@@ -296,7 +296,10 @@ void main() {
 # the front and back surfaces (screen-space, the back surface read at the same pixel;
 # where the refracted ray leaves the screen or meets the environment itself, the
 # environment is looked up in the ray's direction), Schlick-Fresnel reflection of the
-# environment, a highlight of the key light. The liquid has no colour or opacity of its own.
+# environment, a highlight of the key light. With MEDIUM, the liquid absorbs and scatters
+# along the refracted ray's path through it (front to back surface, or to the container
+# behind): Beer-Lambert transmission and a diffuse term, the liquid's diffuse reflectance
+# under the environment's irradiance (``pourgen.render.medium``, which is the same in numpy).
 _LIQUID_FRONT_FS = """
 #version 330
 {defines}
@@ -319,6 +322,8 @@ uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
 uniform float u_liquid_specular;
 uniform float u_liquid_class;
+uniform vec3 u_extinction;     // sigma_a + sigma_s', 1/m per channel
+uniform vec3 u_diffuse_albedo; // the liquid's diffuse reflectance R_d (medium.diffuse_reflectance)
 in vec3 v_view;
 in vec3 v_normal_view;
 layout(location = 0) out vec4 o_rgb;
@@ -344,8 +349,10 @@ void main() {
     // Light adds up as radiance: what is seen through the liquid (display values of the
     // opaque pass turned back into radiance) and what it reflects, tone-mapped once.
     vec3 refracted;
+    float path_m;   // the (refracted) ray's length inside the liquid
 #if !defined(REFRACTION)
     refracted = radiance_of(texelFetch(u_opaque_color, px, 0).rgb);   // IOR 1: no bending at matched index
+    path_m = (z_back - z_front) / max(-V.z, 0.05);
 #else
     {
         vec3 t1 = refract(V, N, 1.0 / u_ior);
@@ -353,7 +360,8 @@ void main() {
         if (dot(nb, t1) > 0.0) nb = -nb;
         vec3 t2 = refract(t1, nb, u_ior);
         if (dot(t2, t2) == 0.0) t2 = reflect(t1, nb);       // total internal reflection
-        vec3 p2 = v_view + t1 * ((z_back - z_front) / max(-t1.z, 0.05));
+        path_m = (z_back - z_front) / max(-t1.z, 0.05);
+        vec3 p2 = v_view + t1 * path_m;
         float beyond = max(z_opaque - z_back, 0.0);
         vec3 p3 = p2 + t2 * (beyond / max(abs(t2.z), 0.05));
         vec2 uv = (gl_FragCoord.xy + to_pixel(p3) - to_pixel(v_view)) / u_size;
@@ -373,6 +381,14 @@ void main() {
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
         if (surface < 1.0) refracted = mix(env_radiance(u_view_to_world * t2, 0.0), refracted, surface);
+    }
+#endif
+#if defined(MEDIUM)
+    {
+        vec3 transmitted = exp(-u_extinction * path_m);
+        vec3 n_world = u_view_to_world * N;
+        vec3 irradiance = env_irradiance(n_world) + u_key_rgb * max(dot(n_world, u_key_dir), 0.0);
+        refracted = transmitted * refracted + (1.0 - transmitted) * u_diffuse_albedo * irradiance / PI;
     }
 #endif
 #if defined(REFLECTION)
@@ -396,7 +412,7 @@ void main() {
     }
     refracted = mix(refracted, reflected, fresnel);
 #endif
-#if defined(REFRACTION) || defined(REFLECTION)
+#if defined(REFRACTION) || defined(REFLECTION) || defined(MEDIUM)
     vec3 rgb = tone(refracted);
 #else
     vec3 rgb = texelFetch(u_opaque_color, px, 0).rgb;   // nothing bends or reflects: the pixel as it was
@@ -414,10 +430,11 @@ void main() {
 """
 
 
-def liquid_front_fs(refraction: bool, reflection: bool, highlights: bool) -> str:
+def liquid_front_fs(refraction: bool, reflection: bool, highlights: bool, medium: bool = False) -> str:
     """The liquid shader with only the terms in use compiled in (llvmpipe would otherwise
-    evaluate every branch): refraction (IOR != 1), reflection (reflectivity > 0), highlights."""
-    flags = {"REFRACTION": refraction, "REFLECTION": reflection, "HIGHLIGHTS": highlights}
+    evaluate every branch): refraction (IOR != 1), reflection (reflectivity > 0),
+    highlights, medium (the liquid absorbs or scatters)."""
+    flags = {"REFRACTION": refraction, "REFLECTION": reflection, "HIGHLIGHTS": highlights, "MEDIUM": medium}
     defines = "\n".join(f"#define {k}" for k, on in flags.items() if on)
     return _LIQUID_FRONT_FS.replace("{defines}", defines).replace("{lighting}", LIGHTING_GLSL)
 

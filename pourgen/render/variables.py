@@ -14,7 +14,11 @@ render.KEY=VALUE``) may set any variable of :data:`VARIABLES` to
 - a range to draw from uniformly: ``ior = "1.0..1.6"`` (integers for the indices:
   ``viewpoint = "0..7"``);
 - for image sources (textures, background videos, environments): a folder or a glob of
-  the user's files, ``background_video = "clips/*.mp4"``, drawn from uniformly.
+  the user's files, ``background_video = "clips/*.mp4"``, drawn from uniformly;
+- for ``liquid``: names of :data:`pourgen.liquids.LIQUIDS`, one, a list or a glob
+  (``liquid = "*"``); a liquid sets ``ior``, ``absorption_per_m`` and
+  ``scattering_per_m`` unless the config sets them too. An RGB coefficient is a number
+  (grey) or ``[r, g, b]`` in 1/m; a list of such values is drawn from.
 
 Every draw happens whatever the config says, in a fixed order (the paper's variables
 first, as they always were, then one uniform number per entry of :data:`VARIABLES`), so
@@ -37,6 +41,7 @@ import numpy as np
 
 from pourgen import variants as space
 from pourgen.errors import UserError
+from pourgen.liquids import LIQUIDS, get_liquid, match_liquids
 from pourgen.render.assets import ENVIRONMENTS, TABLES
 
 HFOV_DEG = 49.1  # a 35 mm lens on a 32 mm sensor, as the authors' Blender camera
@@ -48,7 +53,10 @@ class RenderVariables:
     (a built-in "video" is the motion of the environment backdrop, a path real footage);
     ``environment`` is a built-in name or the path of an equirectangular map, turned by
     ``environment_rotation_deg`` about the vertical; ``exposure_ev`` stops over its auto
-    exposure; ``table`` a built-in table top (0 wood, 1 laminate, 2 cloth)."""
+    exposure; ``table`` a built-in table top (0 wood, 1 laminate, 2 cloth); ``liquid`` the
+    name of the liquid whose optics ``ior``, ``absorption_per_m`` and ``scattering_per_m``
+    (1/m per RGB channel, :mod:`pourgen.liquids`) came from, None for the paper's clear
+    liquid (no absorption, no scattering) or coefficients set by hand."""
 
     viewpoint: int
     background_video: int | str
@@ -63,6 +71,9 @@ class RenderVariables:
     environment_rotation_deg: float = 0.0
     exposure_ev: float = 0.0
     table: int = 0
+    liquid: str | None = None
+    absorption_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    scattering_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def view(self) -> space.Viewpoint:
@@ -75,6 +86,8 @@ class RenderVariables:
         out.update(azimuth_deg=v.azimuth_deg, pitch=v.pitch, pitch_deg=v.pitch_deg, distance_m=v.distance_m)
         out["reflectivity_level"] = _name_of(space.REFLECTIVITY, self.reflectivity)
         out["ior_level"] = _name_of(space.IOR, self.ior)
+        out["absorption_per_m"] = list(self.absorption_per_m)
+        out["scattering_per_m"] = list(self.scattering_per_m)
         return out
 
 
@@ -152,18 +165,43 @@ def _table(key: str, value: Any) -> int:
     return value
 
 
+def _liquid(key: str, value: Any) -> str:
+    return get_liquid(value, key).name
+
+
+#: the largest optical coefficient accepted, 1/m (espresso absorbs ~9e3 1/m in the blue)
+MAX_COEFFICIENT_PER_M = 1.0e5
+
+
+def _rgb(key: str, value: Any) -> tuple[float, float, float]:
+    """An optical coefficient in 1/m: a number (the same in every channel) or [r, g, b]."""
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= MAX_COEFFICIENT_PER_M
+
+    if number(value):
+        return (float(value),) * 3
+    if isinstance(value, (list, tuple)) and len(value) == 3 and all(number(v) for v in value):
+        return tuple(float(v) for v in value)
+    raise UserError(f"{key} = {value!r}: expected a number in [0, {MAX_COEFFICIENT_PER_M:g}] (1/m) or three of "
+                    "them [r, g, b]")
+
+
 @dataclass(frozen=True)
 class Variable:
     """What values a render variable takes. ``check(key, value)`` validates one fixed value
     and returns it normalised (a UserError names a bad one); ``numeric`` is "int" or "float"
     when a range ``"lo..hi"`` makes sense; ``files``: it may be a folder or glob of files;
     ``default``: the spec it is drawn from when the config leaves it unset (None: the
-    paper's draw or the field's default)."""
+    paper's draw or the field's default); ``names``: the names a glob (``"*milk*"``) is
+    matched against; ``triple``: its value is an RGB triple, so a list of three numbers
+    is one value, not three to draw from."""
 
     check: Callable[[str, Any], Any]
     numeric: str | None = None
     files: bool = False
     default: dict[str, Any] | None = None
+    names: tuple[str, ...] | None = None
+    triple: bool = False
 
 
 EXPOSURE_EV_RANGE = (-0.7, 0.7)  # stops about each environment's auto exposure
@@ -183,7 +221,12 @@ VARIABLES: dict[str, Variable] = {
     "environment_rotation_deg": Variable(_number(0.0, 360.0), "float", default={"range": [0.0, 360.0]}),
     "exposure_ev": Variable(_number(-4.0, 4.0), "float", default={"range": list(EXPOSURE_EV_RANGE)}),
     "table": Variable(_table, "int", default={"range": [0, len(TABLES) - 1]}),
+    "liquid": Variable(_liquid, names=tuple(LIQUIDS)),
+    "absorption_per_m": Variable(_rgb, triple=True),
+    "scattering_per_m": Variable(_rgb, triple=True),
 }
+#: what a liquid's name sets, unless the config sets it too
+LIQUID_OPTICS = ("ior", "absorption_per_m", "scattering_per_m")
 
 _NUMBER = r"(-?\d+(?:\.\d+)?(?:[eE]-?\d+)?)"
 _RANGE = re.compile(rf"^\s*{_NUMBER}\s*\.\.\s*{_NUMBER}\s*$")
@@ -203,6 +246,11 @@ def parse_spec(name: str, raw: Any) -> dict[str, Any] | None:
     var = VARIABLES[name]
     if raw is None:
         return None
+    if var.triple and isinstance(raw, (list, tuple)) and len(raw) == 3 and \
+            all(not isinstance(v, (list, tuple)) for v in raw):
+        return {"fixed": var.check(key, raw)}
+    if var.names is not None and isinstance(raw, str) and _GLOB.search(raw):
+        return {"choices": match_liquids(raw, key)}
     if isinstance(raw, (list, tuple)):
         if not raw:
             raise UserError(f"{key} = []: give at least one value to draw from")
@@ -289,8 +337,19 @@ def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.
         u = float(rng.random())  # drawn for every variable, set or not
         spec = (specs or {}).get(name) or var.default
         if spec is not None:
-            changes[name] = _pick(spec, u, var.numeric)
-    return dataclasses.replace(drawn, **changes)
+            value = _pick(spec, u, var.numeric)
+            changes[name] = tuple(float(x) for x in value) if var.triple else value  # JSON made it a list
+    given = {name for name, spec in (specs or {}).items() if spec is not None}
+    return _with_liquid_optics(dataclasses.replace(drawn, **changes), given)
+
+
+def _with_liquid_optics(variables: RenderVariables, given: set[str]) -> RenderVariables:
+    """``variables`` with the optics (:data:`LIQUID_OPTICS`) of its named liquid, except
+    those in ``given`` (set explicitly: they win)."""
+    if variables.liquid is None:
+        return variables
+    liquid = get_liquid(variables.liquid)
+    return dataclasses.replace(variables, **{k: getattr(liquid, k) for k in LIQUID_OPTICS if k not in given})
 
 
 OVERRIDE_KEYS = (*VARIABLES, "negative")
@@ -308,4 +367,5 @@ def apply_overrides(variables: RenderVariables, overrides: dict[str, Any] | None
             changes[key] = VARIABLES[key].check(key, value)
         else:
             raise UserError(f"unknown render variable {raw_key!r}: allowed are {', '.join(OVERRIDE_KEYS)}")
-    return dataclasses.replace(variables, **changes)
+    out = dataclasses.replace(variables, **changes)
+    return _with_liquid_optics(out, set(changes) - {"liquid"}) if "liquid" in changes else out

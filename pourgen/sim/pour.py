@@ -38,6 +38,7 @@ from pourgen.errors import UserError
 from pourgen.geometry import Container
 from pourgen.geometry.cavity import solid_voxels
 from pourgen.geometry.collision import grown_mesh
+from pourgen.liquids import DEFAULT_LIQUID, Liquid, get_liquid
 from pourgen.records import (
     frame_name,
     is_complete,
@@ -51,7 +52,7 @@ from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
-from pourgen.units import WATER_SURFACE_TENSION_N_M, Units
+from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
@@ -118,23 +119,48 @@ def collision_mesh(container: Container, preset: Preset):
     return grown_mesh(container.mesh, preset.wall_margin_cells * dx, dx / 4.0)
 
 
+def _steps_per_frame(free_fall_height_m: float, preset: Preset, dx_m: float, fps: int) -> int:
+    """Steps per frame keeping the free-fall speed from the lip under the lattice speed limit."""
+    fall = math.sqrt(2.0 * 9.81 * free_fall_height_m)
+    return math.ceil((1.0 / fps) * fall / (preset.lattice_speed_limit * dx_m) - 1e-9)
+
+
+def preset_taus(scene: PourScene, fps: int, viscosity_m2_s: float) -> dict[str, float]:
+    """The relaxation time of ``viscosity_m2_s`` under each preset for this pour (a finer
+    grid or a higher lattice speed limit raises it: tau - 1/2 = 3 nu dt / dx^2)."""
+    out = {}
+    for name, p in PRESETS.items():
+        n = _steps_per_frame(scene.free_fall_height_m, p, p.dx_m, fps)
+        out[name] = relaxation_time(viscosity_m2_s, 1.0 / fps / n, p.dx_m)
+    return out
+
+
 def frame_units(scene: PourScene, preset: Preset, fps: int,
-                surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M) -> tuple[Units, int]:
+                surface_tension_n_m: float = WATER_SURFACE_TENSION_N_M,
+                liquid: Liquid | None = None) -> tuple[Units, int]:
     """Units whose step divides a frame exactly, and the steps per frame.
 
     The step is the largest that keeps the free-fall speed from the lip under the preset's
-    lattice speed limit and fits a whole number of times into 1 / fps.
+    lattice speed limit and fits a whole number of times into 1 / fps. ``liquid`` (default
+    water) gives the density and viscosity; ``surface_tension_n_m`` the surface tension.
+    A liquid this preset cannot run stably is a UserError naming the presets that can.
     """
-    fall = math.sqrt(2.0 * 9.81 * scene.free_fall_height_m)
+    liquid = liquid or get_liquid(DEFAULT_LIQUID)
     frame_dt = 1.0 / fps
-    per_frame = math.ceil(frame_dt * fall / (preset.lattice_speed_limit * scene.dx_m) - 1e-9)
+    per_frame = _steps_per_frame(scene.free_fall_height_m, preset, scene.dx_m, fps)
     speed = preset.lattice_speed_limit * scene.dx_m * per_frame / frame_dt
-    units = Units.from_resolution(
-        domain_m=tuple(float(v) for v in scene.domain_hi_m - scene.domain_lo_m),
-        cells_longest=max(scene.shape), max_speed_m_s=speed,
-        lattice_speed_limit=preset.lattice_speed_limit, free_fall_height_m=0.0,
-        surface_tension_n_m=surface_tension_n_m,
-    )
+    try:
+        units = Units.from_resolution(
+            domain_m=tuple(float(v) for v in scene.domain_hi_m - scene.domain_lo_m),
+            cells_longest=max(scene.shape), max_speed_m_s=speed,
+            lattice_speed_limit=preset.lattice_speed_limit, free_fall_height_m=0.0,
+            surface_tension_n_m=surface_tension_n_m, viscosity_m2_s=liquid.viscosity_m2_s,
+            density_kg_m3=liquid.density_kg_m3,
+        )
+    except UserError as exc:
+        taus = preset_taus(scene, fps, liquid.viscosity_m2_s)
+        raise UserError(f"sim.liquid = {liquid.name!r} at sim.preset = {preset.name!r}: {exc}; "
+                        + stable_presets_hint(taus, preset.name)) from None
     if units.shape != scene.shape or not math.isclose(units.dx_m, scene.dx_m, rel_tol=1e-9):
         raise RuntimeError(f"units grid {units.shape} does not match the scene's {scene.shape}")
     return units, per_frame
@@ -156,7 +182,9 @@ class _Run:
 
         fps = config.fps
         self.scene, self.preset, self.fps = scene, preset, fps
-        self.units, self.steps_per_frame = frame_units(scene, preset, fps, config.surface_tension_n_m)
+        liquid = config.liquid_properties()
+        self.liquid = liquid
+        self.units, self.steps_per_frame = frame_units(scene, preset, fps, liquid.surface_tension_n_m, liquid)
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
         s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky,
@@ -377,6 +405,7 @@ def _write_record(record_dir: Path, run: _Run, pour: _Pour, state: checkpoint.Pr
         "duration_s": frames / fps,
         "resolution": list(scene.shape),
         "units": run.units.as_dict(),
+        "liquid": {**run.liquid.as_meta(), "source": run.liquid.source},
         "dt_s": run.units.dt_s,
         "steps_per_frame": run.steps_per_frame,
         "pose_updates_per_frame": run.updates,
@@ -413,6 +442,11 @@ def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) 
              "variant.pourer_source": pour.pourer_source, "variant.target_source": pour.target_source}
     if "config" in meta:
         asked.update({f"config.{k}": v for k, v in _physics(config).items()})
+        # records from before liquids were named: water, its surface tension written out
+        earlier = {"liquid": DEFAULT_LIQUID, **meta["config"]}
+        if earlier.get("surface_tension_n_m") == get_liquid(earlier["liquid"]).surface_tension_n_m:
+            earlier["surface_tension_n_m"] = -1.0
+        meta = {**meta, "config": earlier}
     for key, want in asked.items():
         have = meta
         for part in key.split("."):
