@@ -8,7 +8,9 @@ environment, its backdrop with moving objects and a pan):
   and the refracting liquid + labels + depth, rendered and read back (frames per second);
 - the same with the three PNGs per frame written (as ``render_simulation`` writes them);
 - a plain one-pass colour render of the same scene (same shaders, no shadow map, the
-  liquid opaque), read back: the baseline.
+  liquid opaque), read back: the baseline;
+- the full per-frame set with a turbid liquid (whole milk: Beer-Lambert absorption and
+  the diffuse scattering term, ``pourgen.render.medium``) against clear water, same run.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 from results_io import record, results_path_from_args  # noqa: E402
 
+from pourgen.liquids import LIQUIDS  # noqa: E402
 from pourgen.render import assets  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
 from pourgen.render.renderer import LiquidShading, Renderer  # noqa: E402
@@ -53,11 +56,18 @@ def main() -> None:
         renderer.set_table(assets.table_texture(0), assets.TABLE_MATERIALS["wood"])
         renderer.set_environment(assets.environment("city"))  # a sun: sharp shadows
         shading = LiquidShading(1.33, 0.2)
+        milk = LIQUIDS["milk"]
+        turbid = LiquidShading(milk.ior, 0.2, True, milk.absorption_per_m, milk.scattering_per_m)
 
         def full(k: int):
             renderer.set_backdrop_overlay(backdrops[k])
             renderer.set_light(30.0 + motion.rotation_deg(k / 30.0), motion.gain(k / 30.0))
             return renderer.render(camera, poses[k], liquids[k], shading, backdrop_m)
+
+        def full_milk(k: int):
+            renderer.set_backdrop_overlay(backdrops[k])
+            renderer.set_light(30.0 + motion.rotation_deg(k / 30.0), motion.gain(k / 30.0))
+            return renderer.render(camera, poses[k], liquids[k], turbid, backdrop_m)
 
         def plain(k: int):
             renderer.set_backdrop_overlay(backdrops[k])
@@ -69,7 +79,7 @@ def main() -> None:
         def full_png(k: int):
             writer.write(k, full(k))
 
-        steps = {"full": full, "plain": plain, "full_png": full_png}
+        steps = {"full": full, "plain": plain, "full_png": full_png, "full_milk": full_milk}
         wall: dict[str, list[float]] = {name: [] for name in steps}
         cpu: dict[str, list[float]] = {name: [] for name in steps}  # all threads, llvmpipe's too
         main: dict[str, list[float]] = {name: [] for name in steps}  # this thread: Python, GL front end
@@ -91,7 +101,7 @@ def main() -> None:
                 wall[name].append((time.perf_counter() - start) / FRAMES)
                 cpu[name].append((time.process_time() - cpu_start) / FRAMES * 1e3)
                 main[name].append((time.thread_time() - main_start) / FRAMES * 1e3)
-        full_s, plain_s, png_s = (min(wall[name]) for name in ("full", "plain", "full_png"))
+        full_s, plain_s, png_s, milk_s = (min(wall[name]) for name in ("full", "plain", "full_png", "full_milk"))
         cpu_ms = {name: min(values) for name, values in cpu.items()}
         main_ms = {name: min(values) for name, values in main.items()}
         triangles = int(np.mean([len(m.faces) for m in liquids]))
@@ -102,10 +112,12 @@ def main() -> None:
           f"frames per mode, {os.cpu_count()} cores, load average {load:.1f}")
     for label, name, seconds in (("full set (rgb+labels+depth, read back)", "full", full_s),
                                  ("full set + 3 PNG writes", "full_png", png_s),
-                                 ("plain one-pass colour render", "plain", plain_s)):
+                                 ("plain one-pass colour render", "plain", plain_s),
+                                 ("full set, turbid liquid (milk)", "full_milk", milk_s)):
         print(f"{label:40s} {1 / seconds:6.1f} fps  {seconds * 1e3:6.2f} ms wall  {cpu_ms[name]:6.2f} ms CPU "
               f"({main_ms[name]:.2f} on the main thread)")
     print(f"full / plain frame time: {full_s / plain_s:.2f}")
+    print(f"turbid (milk) / clear water frame rate: {full_s / milk_s:.2f}")
     where = (f"{WIDTH}x{HEIGHT}, {gl}, liquid ~{triangles} triangles, load average {load:.1f} on "
              f"{os.cpu_count()} cores, {cpu_ms['full']:.1f} ms CPU per frame")
     record(results, {
@@ -113,6 +125,9 @@ def main() -> None:
         "render_full_vs_plain_ratio": (full_s / plain_s, "ratio (frame time)",
                                        f"plain one-pass colour render of the same scene, same run "
                                        f"({1 / plain_s:.0f} fps)"),
+        "render_turbid_vs_clear_fps_ratio": (full_s / milk_s, "ratio (frame rate)",
+                                             f"the full set with whole milk (absorption and scattering) over "
+                                             f"clear water, same run ({1 / milk_s:.1f} against {1 / full_s:.1f} fps)"),
         "render_full_with_png_fps": (1 / png_s, "fps", "the full set plus writing its 3 PNGs per frame "
                                      "(2 writer threads, as render_simulation)"),
         "render_full_cpu_ms": (cpu_ms["full"], "ms CPU per frame",
