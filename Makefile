@@ -42,8 +42,11 @@ assets: setup
 	$(BIN)/pip install --quiet -e '.[assets]'
 	$(BIN)/python assets/extract_environments.py
 
-# Our renders against Mitsuba 3's path tracer (bench/bench_pathtrace.py; needs libllvm19 or runs scalar).
+# Our renders against Mitsuba 3's path tracer (bench/bench_pathtrace.py). Mitsuba's LLVM
+# variant needs Debian's libllvm19 (Mesa's LLVM 15 aborts it): checked first, in one line.
+LIBLLVM19 := /usr/lib/x86_64-linux-gnu/libLLVM-19.so
 pathtrace: setup
+	@test -n "$$DRJIT_LIBLLVM_PATH" -o -f $(LIBLLVM19) || { echo "make pathtrace: needs Debian's libllvm19 ($(LIBLLVM19)): sudo apt-get install libllvm19 (or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16)" >&2; exit 2; }
 	$(BIN)/pip install --quiet -e '.[pathtrace]'
 	$(BIN)/python bench/bench_pathtrace.py
 

@@ -66,8 +66,12 @@ ENV_TO_MITSUBA = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 
 def import_mitsuba():
     """Mitsuba with its LLVM variant (Debian's libLLVM 19 unless DRJIT_LIBLLVM_PATH says
-    otherwise), or the scalar one; a one-line reason when neither runs."""
-    if "DRJIT_LIBLLVM_PATH" not in os.environ and Path(LIBLLVM).is_file():
+    otherwise), or the scalar one; a one-line reason when neither runs, or when neither
+    libLLVM 19 nor DRJIT_LIBLLVM_PATH is there (drjit would abort on an older LLVM)."""
+    if "DRJIT_LIBLLVM_PATH" not in os.environ:
+        if not Path(LIBLLVM).is_file():  # drjit would load Mesa's LLVM 15 and abort ("Cannot select")
+            raise SystemExit(f"bench_pathtrace: needs Debian's libllvm19 ({LIBLLVM}) for Mitsuba's LLVM variant: "
+                             "sudo apt-get install libllvm19 (or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16)")
         os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM
     try:
         import mitsuba as mi
