@@ -131,3 +131,22 @@ def test_render_optics_refuse_bad_values():
         RenderConfig(scattering_per_m=[[1, 2]])
     assert RenderConfig(absorption_per_m=[[1, 2, 3], 4]).variable_specs()["absorption_per_m"] == {
         "choices": [(1.0, 2.0, 3.0), (4.0, 4.0, 4.0)]}
+
+
+def test_a_viscous_pour_runs_and_records_its_liquid(tmp_path):
+    """A few frames of a pour on a grid coarser than any preset: the solver takes the
+    liquid's viscosity (tau in meta.json), the liquid's row is recorded, mass is kept."""
+    from pourgen.sim.pour import Preset, simulate_variant
+
+    name = "honey"
+    tiny = Preset("tiny", cells_across_cup=5, lattice_speed_limit=0.1, surface_upsample=1, wall_margin_cells=0.4)
+    path = simulate_variant("cup-bowl-f60-fast", tmp_path, SimConfig(arch="cpu", duration_s=0.1, liquid=name),
+                            preset=tiny, progress=False)
+    meta = json.loads((path / "meta.json").read_text())
+    liquid = LIQUIDS[name]
+    assert meta["config"]["liquid"] == name and meta["liquid"]["viscosity_m2_s"] == liquid.viscosity_m2_s
+    units = meta["units"]
+    assert units["viscosity_m2_s"] == liquid.viscosity_m2_s and units["density_kg_m3"] == liquid.density_kg_m3
+    assert units["surface_tension_n_m"] == liquid.surface_tension_n_m
+    assert units["tau"] == pytest.approx(3 * liquid.viscosity_m2_s * units["dt_s"] / units["dx_m"] ** 2 + 0.5)
+    assert abs(meta["max_abs_mass_drift"]) < 1e-5
