@@ -150,3 +150,34 @@ def test_a_viscous_pour_runs_and_records_its_liquid(tmp_path):
     assert units["surface_tension_n_m"] == liquid.surface_tension_n_m
     assert units["tau"] == pytest.approx(3 * liquid.viscosity_m2_s * units["dt_s"] / units["dx_m"] ** 2 + 0.5)
     assert abs(meta["max_abs_mass_drift"]) < 1e-5
+
+
+def test_dam_break_front_slows_as_viscosity_rises():
+    """Martin & Moyce's column (a = 12 cells) released as water, olive oil and honey: at
+    the same time the front of the more viscous liquid has run less far (honey's Reynolds
+    number sqrt(g a) a / nu is ~6, water's ~40000), mass kept to 1e-5 in each."""
+    import math
+
+    from pourgen.sim.solver import FreeSurfaceLBM
+    from pourgen.sim.validate import MARTIN_MOYCE_A_M, dam_break_front
+    from pourgen.units import Units
+
+    a, g = MARTIN_MOYCE_A_M, 9.81
+    dx = a / 12
+    domain = (5.0 * a, 4 * dx, 2.5 * a)
+    t_end = 2.0 * math.sqrt(a / (2 * g))  # T = 2: water's front near 2.5 a
+    fronts = {}
+    for name in ("water", "olive_oil", "honey"):
+        liquid = LIQUIDS[name]
+        units = Units.from_resolution(domain, int(round(domain[0] / dx)), max_speed_m_s=2.0, gravity_m_s2=g,
+                                      viscosity_m2_s=liquid.viscosity_m2_s, density_kg_m3=liquid.density_kg_m3,
+                                      surface_tension_n_m=0.0)
+        s = FreeSurfaceLBM(units=units, arch="cpu", periodic=(False, True, False))
+        s.add_liquid_box((0.0, 0.0, 0.0), (a, domain[1], 2 * a))
+        m0 = s.total_mass()
+        s.step(units.steps_for(t_end))
+        assert abs(s.total_mass() / m0 - 1.0) < 1e-5, name
+        fronts[name] = dam_break_front(s.fill_fraction(), units.dx_m) / a
+    assert fronts["water"] > 1.8  # the inviscid front (Martin & Moyce: Z ~ 2.2 at T = 2)
+    assert fronts["water"] >= fronts["olive_oil"] > fronts["honey"]
+    assert fronts["honey"] < fronts["water"] - 0.3
