@@ -52,7 +52,7 @@ from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
-from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint
+from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint, tau_in_range
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
@@ -158,9 +158,10 @@ def frame_units(scene: PourScene, preset: Preset, fps: int,
             density_kg_m3=liquid.density_kg_m3,
         )
     except UserError as exc:
-        taus = preset_taus(scene, fps, liquid.viscosity_m2_s)
-        raise UserError(f"sim.liquid = {liquid.name!r} at sim.preset = {preset.name!r}: {exc}; "
-                        + stable_presets_hint(taus, preset.name)) from None
+        here = relaxation_time(liquid.viscosity_m2_s, frame_dt / per_frame, scene.dx_m)
+        hint = "" if tau_in_range(here) else "; " + stable_presets_hint(
+            preset_taus(scene, fps, liquid.viscosity_m2_s), preset.name)
+        raise UserError(f"sim.liquid = {liquid.name!r} at sim.preset = {preset.name!r}: {exc}{hint}") from None
     if units.shape != scene.shape or not math.isclose(units.dx_m, scene.dx_m, rel_tol=1e-9):
         raise RuntimeError(f"units grid {units.shape} does not match the scene's {scene.shape}")
     return units, per_frame
