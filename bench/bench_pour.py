@@ -15,7 +15,7 @@ the step's wall time spent in Python (not in taichi's native launch call), from 
 profiled frame; the share of the grid in active tiles. Figures merge into
 bench/results.json.
 
-Usage: python bench/bench_pour.py [--presets quick,paper] [--rounds 3] [--frames 2]
+Usage: python bench/bench_pour.py [--presets quick|quick,paper] [--rounds 3] [--frames 2]
        [--tiles 0,4,8]
 """
 
@@ -115,7 +115,7 @@ def run_child(mode: str, args, preset: str, state: Path, tile: int = 0) -> dict:
 def main() -> None:
     results, _, rest = results_path_from_args()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--presets", default="quick,paper")
+    parser.add_argument("--presets", default="quick", help="comma-separated presets (quick,paper: the paper state takes an hour here)")
     parser.add_argument("--variant", default="cup-bowl-f90-fast")
     parser.add_argument("--at", type=float, default=2.0, help="seconds into the pour")
     parser.add_argument("--frames", type=int, default=2, help="frames timed per measurement")
