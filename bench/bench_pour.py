@@ -115,7 +115,8 @@ def run_child(mode: str, args, preset: str, state: Path, tile: int = 0) -> dict:
 def main() -> None:
     results, _, rest = results_path_from_args()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--presets", default="quick", help="comma-separated presets (quick,paper: the paper state takes an hour here)")
+    parser.add_argument("--presets", default="quick",
+                        help="comma-separated presets (quick,paper: the paper state takes an hour here)")
     parser.add_argument("--variant", default="cup-bowl-f90-fast")
     parser.add_argument("--at", type=float, default=2.0, help="seconds into the pour")
     parser.add_argument("--frames", type=int, default=2, help="frames timed per measurement")
@@ -145,7 +146,7 @@ def main() -> None:
                     f"tile {t}: {figs[t][-1]['ms_per_step']:.2f} ms/step" for t in tiles)
                     + f"; load {os.getloadavg()[0]:.1f}", flush=True)
 
-            def med(t, key):
+            def med(t, key, figs=figs):
                 return statistics.median(f[key] for f in figs[t])
 
             where = (f"{args.variant} at {args.at} s, {preset} preset, grid {made['shape']}, "

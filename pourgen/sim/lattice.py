@@ -17,8 +17,6 @@ C: tuple[tuple[int, int, int], ...] = (
 W: tuple[float, ...] = (1.0 / 3.0,) + (1.0 / 18.0,) * 6 + (1.0 / 36.0,) * 12
 OPP: tuple[int, ...] = (0,) + tuple(q + 1 if q % 2 == 1 else q - 1 for q in range(1, 19))
 Q = 19
-#: lattice speed of sound squared
-CS2 = 1.0 / 3.0
 
 C_NP = np.array(C, dtype=np.int64)  # (19, 3)
 W_NP = np.array(W, dtype=np.float64)  # (19,)

@@ -56,7 +56,6 @@ from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, sta
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
-FULL_DURATION_S = 15.0
 #: the cup's inside is 64 mm across: presets are named by how many cells span it
 CUP_INNER_DIAMETER_M = 0.064
 POSE_UPDATE_CELLS = 0.25
