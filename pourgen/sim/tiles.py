@@ -151,10 +151,11 @@ def each_active_cell(fn: ti.template(), n, mark: ti.template(), tiles: ti.templa
     else:
         for t in range(count[0]):
             o = tile_origin(tiles[t], mark, size)
-            for c in range(vol):
-                i, j, k, inside = tile_cell(o, c, n, size)
-                if inside:
-                    fn(i, j, k)
+            # the tile's cells, cut at the grid's far faces, k fastest
+            for i in range(o[0], ti.min(o[0] + size, n[0] + 1)):
+                for j in range(o[1], ti.min(o[1] + size, n[1] + 1)):
+                    for k in range(o[2], ti.min(o[2] + size, n[2] + 1)):
+                        fn(i, j, k)
 
 
 @ti.func
