@@ -221,14 +221,11 @@ def test_moving_wall_drives_couette_flow_at_its_speed_in_dense_liquid():
 
 
 @pytest.mark.slow
-def test_pouring_out_stays_stable_and_conserves_mass():
-    """The cup is tipped 90 degrees about its rim in 0.6 s and held: the liquid pours out,
-    breaks into a stream and droplets, and lands. Droplets cut off from all liquid (they
-    could never move on the lattice) turn into hidden gas-cell mass, cells running away
-    under gravity are capped at lattice speed 0.25, so nothing blows up, and the total
-    mass stays within 1e-5 relative (float32 rounding)."""
+def tipping_cup(**solver_args):
+    """The cup 60 % full, to be tipped about its rim: (solver, pose(theta)), the solver
+    built with ``solver_args``."""
     units = Units.from_resolution(DOMAIN, CELLS, max_speed_m_s=1.0)
-    s = solver.FreeSurfaceLBM(units, arch="cpu")
+    s = solver.FreeSurfaceLBM(units, arch="cpu", **solver_args)
     # cavity centre and inner floor at 4 cm: the rim's top is 2.5 cm under the grid's top
     # and 7.25 cm from the wall the liquid pours towards
     centre, floor = 0.04, 0.04
@@ -241,6 +238,17 @@ def test_pouring_out_stays_stable_and_conserves_mass():
     s.add_moving_obstacle("cup", _cup(), pose(0.0))
     z = (np.arange(s.shape[2]) + 0.5) * units.dx_m
     s.add_liquid_mask(_cavity_mask(s, pose(0.0)) & (z < floor + 0.6 * INNER[2])[None, None, :])
+    return s, pose
+
+
+def test_pouring_out_stays_stable_and_conserves_mass():
+    """The cup is tipped 90 degrees about its rim in 0.6 s and held: the liquid pours out,
+    breaks into a stream and droplets, and lands. Droplets cut off from all liquid (they
+    could never move on the lattice) turn into hidden gas-cell mass, cells running away
+    under gravity are capped at lattice speed 0.25, so nothing blows up, and the total
+    mass stays within 1e-5 relative (float32 rounding)."""
+    s, pose = tipping_cup()
+    units = s.units
     m0 = s.total_mass()
     rate = math.radians(90) / 0.6
     for _ in range(units.steps_for(0.9)):

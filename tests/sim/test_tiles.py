@@ -1,35 +1,22 @@
-"""Active tiles: the tiled one-launch step gives the dense step's fields bit for bit."""
+"""Active tiles: the tiled step gives the dense step's fields bit for bit."""
 
 import math
 
 import numpy as np
 import pytest
 
-from pourgen.units import Units
-
 solver = pytest.importorskip("pourgen.sim.solver")
 trimesh = pytest.importorskip("trimesh")
 
-from tests.sim.test_moving import CELLS, DOMAIN, INNER, WALL, _cavity_mask, _cup  # noqa: E402
+from tests.sim.test_moving import tipping_cup  # noqa: E402
 
 STATE = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u")
 
 
 def _pour(tile, steps, periodic=(False, False, False)):
     """The cup of the moving-obstacle tests tipped about its rim (the liquid pours out,
-    breaks up and lands), ``steps`` steps; returns the solver."""
-    units = Units.from_resolution(DOMAIN, CELLS, max_speed_m_s=1.0)
-    s = solver.FreeSurfaceLBM(units, arch="cpu", tile=tile, periodic=periodic)
-    centre, floor = 0.04, 0.04
-    rim = np.array([centre + INNER[0] / 2 + WALL, DOMAIN[1] / 2, floor + INNER[2]])
-    base = trimesh.transformations.translation_matrix((centre, DOMAIN[1] / 2, floor))
-
-    def pose(theta):
-        return trimesh.transformations.rotation_matrix(theta, (0, 1, 0), point=rim) @ base
-
-    s.add_moving_obstacle("cup", _cup(), pose(0.0))
-    z = (np.arange(s.shape[2]) + 0.5) * units.dx_m
-    s.add_liquid_mask(_cavity_mask(s, pose(0.0)) & (z < floor + 0.6 * INNER[2])[None, None, :])
+    breaks up and lands), ``steps`` steps, the cup moved every 4; returns the solver."""
+    s, pose = tipping_cup(tile=tile, periodic=periodic)
     rate = math.radians(90) / 0.6
     for _ in range(steps // 4):
         s.step(4)
