@@ -14,6 +14,7 @@ import taichi as ti
 
 from pourgen.sim import curvature as C
 from pourgen.sim import kernels as K
+from pourgen.sim import lattice as L
 from pourgen.sim import tiles as T
 
 
@@ -30,8 +31,7 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     Three kernels, not one: taichi's IR optimisation of a kernel grows faster than its
     size, and the whole step in one kernel took minutes to build."""
     flag, bulk, mass, massex = fields.flag, fields.bulk, fields.mass, fields.massex
-    phi, rho, wall_u, bad = fields.phi, fields.rho, fields.wall_u, fields.bad
-    normal, curv, sc = fields.normal, fields.curv, fields.scratch
+    phi, rho, wall_u, bad, curv = fields.phi, fields.rho, fields.wall_u, fields.bad, fields.curv
     ts = fields.tiles
     mark, tiles, count, size = ts.mark, ts.tiles, ts.count, ts.size
     iprm, fprm = fields.iparams, fields.fparams
@@ -134,7 +134,7 @@ def effective_mass_tiled(flag: ti.template(), mass: ti.template(), massex: ti.te
             i, j, k, inside = T.tile_cell(o, c, n, size)
             if inside:
                 gathered = 0.0
-                if flag[i, j, k] & (K.L.FLUID | K.L.INTERFACE):
+                if flag[i, j, k] & (L.FLUID | L.INTERFACE):
                     for q in ti.static(range(1, 19)):
                         x, y, z = K.nb(i, j, k, K._C[q][0], K._C[q][1], K._C[q][2], n, periodic)
                         gathered += massex[x, y, z]
