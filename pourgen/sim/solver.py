@@ -35,6 +35,10 @@ frame occupancy grid; covered cells hand their mass to their liquid neighbours (
 it, inside the wall, until a neighbour can take it), uncovered cells are refilled with
 the equilibrium of their neighbours, and walls carry their local rigid-body velocity in
 the bounce-back.
+
+The free-surface step sweeps only the active tiles, the cells near the liquid
+(:mod:`pourgen.sim.tiles`, :mod:`pourgen.sim.step`), in three launches a step; every
+cell outside them is gas or wall with no mass, which the dense sweep would leave as it is.
 """
 
 import math
@@ -164,9 +168,12 @@ class FreeSurfaceLBM:
             threads of a GPU read neighbouring addresses) or cell-major (False: one
             76-byte record per cell); None takes :data:`SOA_BY_ARCH` of the arch.
         tile: edge in cells of the active tiles the free-surface step sweeps
-            (:mod:`pourgen.sim.tiles`: one launch a step over the cells near the liquid);
-            0 sweeps every cell, a launch per pass, as the plain step does. The two give
-            bit-identical fields. None takes :data:`pourgen.sim.tiles.DEFAULT_TILE`.
+            (:mod:`pourgen.sim.tiles`: three launches a step over the cells near the
+            liquid); 0 sweeps every cell, a launch per pass, as the plain step does. The
+            two give bit-identical fields with Taichi's IR optimisation off (the test
+            build), the same to float32 rounding with it on (the compiler orders the mass
+            exchange's sums differently in the two loops). None takes
+            :data:`pourgen.sim.tiles.DEFAULT_TILE`.
     """
 
     def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
@@ -374,7 +381,7 @@ class FreeSurfaceLBM:
         return out.astype(bool)
 
     def _tiled_step(self):
-        """The one-launch step kernel from the current buffer (built once per field set)."""
+        """The tiled step's kernels from the current buffer (built once per field set)."""
         key = (self._cur, self.periodic, self._les_c > 0.0, self._sigma > 0.0, self.loop3d)
         kernels = self._fields.step_kernels
         if key not in kernels:
@@ -420,7 +427,7 @@ class FreeSurfaceLBM:
         self._check_blow_up()
 
     def _step_tiled(self, n: int) -> None:
-        """``n`` steps of the one-launch kernel over the active tiles (see :meth:`step`)."""
+        """``n`` steps over the active tiles (:mod:`pourgen.sim.step`; see :meth:`step`)."""
         tau0, les_c, g, sigma = self._tau0, self._les_c, self._g, self._sigma
         kernels = [None, None]
         for _ in range(n):
