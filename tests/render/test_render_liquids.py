@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from render_fixtures import checker, cup, sphere, translation
+from render_fixtures import sphere, translation, two_cups_on_a_table
 
 from pourgen.liquids import LIQUIDS
-from pourgen.records import VISIBLE_POURER, VISIBLE_TARGET
 from pourgen.render import medium
-from pourgen.render.assets import srgb_to_linear
 from pourgen.render.camera import Camera, look_at
 from pourgen.render.renderer import LiquidShading
 
@@ -38,10 +36,7 @@ def test_medium_limits():
 @pytest.fixture
 def scene(renderer):
     """A sphere of liquid (8 cm across) inside the view of two cups on a textured table."""
-    renderer.set_container("pourer", cup(), checker(seed=1), VISIBLE_POURER)
-    renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
-    renderer.set_texture("table", checker(seed=3))
-    renderer.set_environment_radiance("checker", srgb_to_linear(checker(32, seed=4)))
+    two_cups_on_a_table(renderer)
     renderer.set_backdrop_image(np.full((8, 8, 3), 90, np.uint8))
     camera = Camera(W, H, 50.0, look_at(np.array([0.0, -0.5, 0.2]), np.array([0.0, 0.0, 0.06])))
     poses = {"pourer": translation(-0.09, 0.05, 0.0), "target": translation(0.1, 0.05, 0.0)}

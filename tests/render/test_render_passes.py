@@ -8,10 +8,9 @@ import math
 
 import numpy as np
 import pytest
-from render_fixtures import checker, cup, sphere, translation
+from render_fixtures import sphere, translation, two_cups_on_a_table
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
-from pourgen.render.assets import srgb_to_linear
 from pourgen.render.camera import Camera, look_at
 from pourgen.render.meshes import EMPTY_MESH, mesh_from_arrays
 from pourgen.render.renderer import LiquidShading
@@ -23,10 +22,7 @@ HFOV = 50.0
 @pytest.fixture
 def scene(renderer):
     """Pourer and target cups beside each other, a camera 0.6 m away, a striped backdrop."""
-    renderer.set_container("pourer", cup(), checker(seed=1), VISIBLE_POURER)
-    renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
-    renderer.set_texture("table", checker(seed=3))
-    renderer.set_environment_radiance("checker", srgb_to_linear(checker(32, seed=4)))
+    two_cups_on_a_table(renderer)
     yy, xx = np.mgrid[0:96, 0:128]
     renderer.set_backdrop_image(np.stack([(xx * 2) % 256, (yy * 5) % 256, (xx + yy) % 256], -1).astype(np.uint8))
     camera = Camera(W, H, HFOV, look_at(np.array([0.0, -0.6, 0.25]), np.array([0.0, 0.0, 0.06])))
