@@ -20,8 +20,8 @@ from typing import Any
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from train.config import TrainConfig
-from train.models import MODELS, build_model, task_spec
+from train.config import TrainConfig, build_network
+from train.models import MODELS, task_spec
 
 
 def update_shape(name: str, cfg: TrainConfig) -> tuple[int, int, int]:
@@ -37,13 +37,11 @@ def update_shape(name: str, cfg: TrainConfig) -> tuple[int, int, int]:
 def update_budget(name: str, task: str, cfg: TrainConfig) -> dict[str, Any]:
     """{"labelled_frames", "input_frames", "flops"} of one full-image update of network
     ``name`` on ``task`` under ``cfg`` (sizes and widths as trained)."""
-    from train.loop import model_kwargs  # (loop imports the models and configs too)
-
     clips, frames, labelled = update_shape(name, cfg)
     w, h = cfg.data.size
     channels = task_spec(task).in_channels
     with torch.device("meta"):
-        net = build_model(name, task, **model_kwargs(name, cfg))
+        net = build_network(name, task, cfg)
         if MODELS[name].kind == "frame":
             x = torch.zeros(clips, channels, h, w)
         else:

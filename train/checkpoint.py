@@ -30,6 +30,7 @@ from torch.torch_version import TorchVersion
 
 from pourgen.errors import UserError
 from pourgen.records import atomic_write_bytes
+from train.config import build_network, config_from_dict
 
 CHECKPOINT_FORMAT = 1
 _PLAIN = (bool, int, float, str, type(None))
@@ -93,6 +94,13 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     if "torch" in ckpt:
         ckpt["torch"] = str(ckpt["torch"])
     return ckpt
+
+
+def model_from_checkpoint(ckpt: dict[str, Any]) -> torch.nn.Module:
+    """The network stored in a loaded checkpoint, weights restored, in eval mode."""
+    model = build_network(ckpt["model"], ckpt["task"], config_from_dict(ckpt["config"]))
+    model.load_state_dict(ckpt["state_dict"])
+    return model.eval()
 
 
 def _to_plain(obj: Any) -> Any:

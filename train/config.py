@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from pourgen.config import _check, apply_overrides, from_mapping, read_config_file, setting, to_dict
 from pourgen.errors import UserError
-from train.models import TASKS
+from train.models import TASKS, build_model
 
 CONFIG_DIR = Path(__file__).parent / "configs"  # shipped configs, also reachable by bare name
 
@@ -201,6 +201,24 @@ def resolve_time_spans(cfg: TrainConfig, fps: float | None) -> TrainConfig:
     if o.unroll_s:
         o = replace(o, unroll=frames_of(o.unroll_s, fps))
     return replace(cfg, model=m, optim=o)
+
+
+def model_kwargs(name: str, cfg: TrainConfig) -> dict[str, Any]:
+    """The keyword arguments of :func:`train.models.build_model` for ``name`` under ``cfg``."""
+    m = cfg.model
+    kw: dict[str, Any] = {"conv_channels": m.conv_channels, "fc_channels": m.fc_channels,
+                          "kernel_size": m.kernel_size, "pooled_layers": m.pooled_layers}
+    if name == "mfcnn":
+        kw["frames"] = m.frames
+    if name == "lstm":
+        kw["rec_channels"] = m.rec_channels
+    return kw
+
+
+def build_network(name: str, task: str, cfg: TrainConfig) -> Any:
+    """Network ``name`` for ``task`` with the sizes ``cfg`` gives (weights from the torch
+    random state)."""
+    return build_model(name, task, **model_kwargs(name, cfg))
 
 
 def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:

@@ -41,72 +41,22 @@ import os
 import time
 from collections import defaultdict
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import torch
 
 from pourgen.errors import UserError
 from pourgen.records import write_json
-from train.checkpoint import load_checkpoint
+from train.checkpoint import load_checkpoint, model_from_checkpoint
 from train.config import config_from_dict
 from train.data import FrameStore, Sequence, read_sequences, target_prior
-from train.loop import model_from_checkpoint
-from train.metrics import SlackPR
 from train.models import MODELS
 from train.plots import QualitativeRow, plot_pr, plot_qualitative, tracking_image
+from train.predict import RESETS
+from train.scoring import BINS, MemoryFrames, Scores, score_sequences
 
 log = logging.getLogger("train")
-
-
-RESETS = ("state", "prediction", "both")  # the lstm's memory ablations
-
-
-@torch.no_grad()
-def predict_sequence(model: torch.nn.Module, seq: Sequence, store: FrameStore,
-                     chunk: int = 16, reset: str | None = None
-                     ) -> Iterator[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
-    """Yields (frame, probability (H, W), target (H, W) bool, input (C, H, W)) for every
-    frame of ``seq`` in order, ``chunk`` frames through the network at a time (the
-    lstm's state and last prediction carried from chunk to chunk). ``reset``: the
-    network's memory taken away before every frame: the lstm's "state", its fed-back
-    "prediction" or "both" zeroed (frames then go through one at a time); "both" for any
-    network, every frame seen alone (the mfcnn's window filled with the frame itself,
-    the cnn unchanged: it has no memory to take)."""
-    kind = model.kind
-    if reset is not None:
-        if reset not in RESETS or (kind != "recurrent" and reset != "both"):
-            raise UserError(f"reset = {reset!r}: one of {', '.join(RESETS)} for the lstm, 'both' for "
-                            "the others")
-        chunk = 1
-    size = store.size
-    state, prev, window = None, None, []
-    for first in range(0, seq.frames, chunk):
-        frames = range(first, min(first + chunk, seq.frames))
-        xs, ys = store.frames(seq, frames)  # (n, C, H, W), (n, H, W)
-        x = torch.from_numpy(xs)
-        if kind == "frame":
-            logits = model(x)[:, 0]  # (n, H, W)
-        elif kind == "window":
-            feats = model.encode(x)  # (n, F, h, w)
-            if reset == "both":  # the frame alone: no earlier frames in its window
-                window = []
-            if not window:
-                window = [feats[:1]] * (model.frames - 1)  # the first frame repeated before it
-            window = window + list(feats.split(1))
-            stacks = [torch.cat(window[j : j + model.frames]) for j in range(len(frames))]
-            window = window[len(frames):]
-            logits = model.head(torch.stack(stacks), size[::-1])[:, 0]  # (n, H, W)
-        else:
-            if reset in ("state", "both"):
-                state = None
-            if reset in ("prediction", "both"):
-                prev = None
-            out, state, prev = model(x[None], prev, state, return_state=True)
-            logits = out[0, :, 0]  # (n, H, W)
-        probs = torch.sigmoid(logits).numpy()
-        for j, k in enumerate(frames):
-            yield k, probs[j], ys[j], xs[j]
 
 
 def memory_use(model: torch.nn.Module, seqs: list[Sequence], store: FrameStore) -> dict[str, float]:
@@ -115,18 +65,12 @@ def memory_use(model: torch.nn.Module, seqs: list[Sequence], store: FrameStore) 
     (``ap``) and with every frame seen alone (``ap_alone``, ``reset="both"``), and the
     share of the AP lost without memory (``drop`` = 1 - ap_alone / ap). A network
     without memory loses nothing (drop 0)."""
+    positives = [s for s in seqs if not s.negative]
+    memory = {s.render_id: MemoryFrames.of(s, store) for s in positives}
     got = {}
     for key, reset in (("ap", None), ("ap_alone", "both")):
-        pr = SlackPR(0)
-        for s in seqs:
-            if s.negative:
-                continue
-            unseen = ~store.visible_liquid(s).any(axis=(1, 2))  # (n,) memory frames
-            after = np.maximum.accumulate(~unseen)  # liquid seen at or before the frame
-            for k, prob, truth, _ in predict_sequence(model, s, store, reset=reset):
-                if unseen[k] and after[k]:
-                    pr.update(prob, truth)
-        got[key] = pr.curve(0).average_precision()
+        acc = score_sequences(model, positives, store, Scores(0, BINS, memory=True), memory, reset=reset)
+        got[key] = acc.groups["memory_after"].pr.curve(0).average_precision()
     got["drop"] = 1.0 - got["ap_alone"] / got["ap"] if got["ap"] > 0 else float("nan")
     return got
 
@@ -232,77 +176,8 @@ def record_test_scoring(entries: list[dict[str, Any]], dataset_dir: Path,
             os.fsync(f.fileno())
 
 
-MEMORY_GROUPS = ("memory_before", "memory_after", "memory_negative")
-
-
-def memory_group(negative: bool, seen_before: bool) -> str:
-    """Which memory frames a frame without visible liquid belongs to: of a sequence
-    without liquid, or of one with liquid before / after liquid was first seen."""
-    return "memory_negative" if negative else "memory_after" if seen_before else "memory_before"
-
-
-class _Frames:
-    """Precision-recall and liquid fractions over a set of frames."""
-
-    def __init__(self, slack_max: int, bins: int):
-        self.pr = SlackPR(slack_max, bins)
-        self.frames = self.pixels = self.decided = 0
-        self.expected = 0.0
-
-    def update(self, scores: np.ndarray, truth: np.ndarray, calibrated: np.ndarray) -> None:
-        self.pr.update(scores, truth)
-        self.frames += 1
-        self.pixels += truth.size
-        self.decided += int((scores >= 0.5).sum())
-        self.expected += float(calibrated.sum())
-
-    def summary(self) -> dict[str, Any]:
-        px = max(self.pixels, 1)
-        return {**self.pr.summary(), "frames": self.frames, "positives": int(self.pr.positives),
-                "liquid_fraction": {"true": round(self.pr.positives / px, 6),
-                                    "predicted_mean": round(self.expected / px, 6),
-                                    "predicted_at_0.5": round(self.decided / px, 6)}}
-
-
-class Scores:
-    """Everything scored for one network or baseline: precision-recall over all test
-    frames and (``memory``) over the memory frames alone, and split by
-    :data:`MEMORY_GROUPS`, and the liquid fractions."""
-
-    def __init__(self, slack_max: int, bins: int, memory: bool):
-        self.all = _Frames(slack_max, bins)
-        self.groups = {g: _Frames(slack_max, bins) for g in ("memory", *MEMORY_GROUPS)} if memory else {}
-
-    def update(self, scores: np.ndarray, truth: np.ndarray, memory_frame: bool,
-               calibrated: np.ndarray | None = None, group: str | None = None) -> None:
-        """One frame: ``scores`` (H, W) in [0, 1], ``truth`` (H, W) bool; ``calibrated``
-        (H, W) the probabilities with the training's class weighting undone; ``group``
-        the memory frame's :data:`MEMORY_GROUPS` entry."""
-        calibrated = scores if calibrated is None else calibrated
-        self.all.update(scores, truth, calibrated)
-        if self.groups and memory_frame:
-            for name in ("memory", group):
-                if name is not None:
-                    self.groups[name].update(scores, truth, calibrated)
-
-    def summary(self) -> dict[str, Any]:
-        out = self.all.summary()
-        for name, frames in self.groups.items():
-            got = frames.summary()
-            if name == "memory":
-                del got["liquid_fraction"]
-            out[name] = got
-        return out
-
-
-def calibrate(prob: np.ndarray, pos_weight: float) -> np.ndarray:
-    """Probabilities of a network trained with liquid pixels weighted ``pos_weight``, as
-    if unweighted: the weighted loss's optimum q = w p / (w p + 1 - p), inverted."""
-    return prob / (prob + pos_weight * (1.0 - prob) + 1e-12)
-
-
 def evaluate(checkpoints: list[Path], dataset_dir: Path, out_dir: Path, slack_max: int = 5,
-             bins: int = 1000, qualitative_rows: int = 5, figures: bool = True, on: str = "test",
+             bins: int = BINS, qualitative_rows: int = 5, figures: bool = True, on: str = "test",
              again: bool = False, ablate: bool = True) -> dict[str, Any]:
     """Score ``checkpoints`` (any mix of networks and tasks) on their held-out
     sequences: ``on`` = "test" or "val" (the validation pours).
@@ -349,88 +224,45 @@ def evaluate(checkpoints: list[Path], dataset_dir: Path, out_dir: Path, slack_ma
 def _evaluate_task(task: str, entries: list[dict[str, Any]], seqs: dict[str, Sequence],
                    dataset_dir: Path, out_dir: Path, slack_max: int, bins: int, rows: int,
                    figures: bool, on: str = "test", ablate: bool = True) -> dict[str, Any]:
+    """The metrics of one task's ``entries`` on their ``on`` sequences (and its figures)."""
     cfg = config_from_dict(entries[0]["config"])
-    size = tuple(cfg.data.size)
-    for e in entries[1:]:
-        if tuple(config_from_dict(e["config"]).data.size) != size:
-            raise UserError(f"{task}: checkpoints were trained at different input sizes")
-    test_ids = _check_split(entries, task, on)
-    missing = [i for i in test_ids + entries[0]["split"]["train"] if i not in seqs]
-    if missing:
-        raise UserError(f"{task}: sequence {missing[0]} of the checkpoint's split is not in "
-                        "the dataset (evaluate on the dataset it was trained on)")
-    test = [seqs[i] for i in test_ids]
-    train = [seqs[i] for i in entries[0]["split"]["train"]]
-    store = FrameStore.for_dataset(dataset_dir, task, size, cfg.threads)
+    test_ids, test, train = _task_sequences(task, entries, seqs, on)
+    store = FrameStore.for_dataset(dataset_dir, task, tuple(cfg.data.size), cfg.threads)
     picks = _pick_frames(test, store, rows, cfg.seed) if figures else {}
-    memory = task == "tracking"
-    seen = {s.render_id: store.visible_liquid(s) for s in test}  # (n, H, W) bool
-    remembered = {rid: ~v.any(axis=(1, 2)) for rid, v in seen.items()}  # (n,) memory frames
-    # (n,) the memory group of each frame: liquid seen at an earlier frame or not
-    groups = {s.render_id: [memory_group(s.negative, bool(f)) for f in
-                            np.maximum.accumulate(~remembered[s.render_id])] for s in test}
-
-    def score(model: torch.nn.Module, acc: Scores, w: float, reset: str | None = None,
-              show: str | None = None) -> None:
-        for s in test:
-            for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):
-                acc.update(prob, truth, bool(remembered[s.render_id][k]), calibrate(prob, w),
-                           groups[s.render_id][k])
-                if show and picks.get(s.render_id) == k:
-                    shown[(s.render_id, k)].update({show: prob, "_truth": truth, "_image": _display(x, task)})
-
+    memory = {s.render_id: MemoryFrames.of(s, store) for s in test}
+    tracking = task == "tracking"
+    shown: dict[tuple[str, int], dict[str, Any]] = defaultdict(dict)  # the qualitative figure's frames
     scores: dict[str, Scores] = {}
     ablations: dict[str, dict[str, Any]] = {}
-    shown: dict[tuple[str, int], dict[str, Any]] = defaultdict(dict)
     for e in entries:
+        def show(s: Sequence, k: int, prob: np.ndarray, truth: np.ndarray, x: np.ndarray,
+                 label: str = e["label"]) -> None:
+            if picks.get(s.render_id) == k:
+                shown[(s.render_id, k)].update({label: prob, "_truth": truth, "_image": _display(x, task)})
+
         model = model_from_checkpoint(e)
-        scores[e["label"]] = Scores(slack_max, bins, memory)
-        score(model, scores[e["label"]], float(e["pos_weight"]), show=e["label"])
+        w = float(e["pos_weight"])
+        scores[e["label"]] = score_sequences(model, test, store, Scores(slack_max, bins, tracking), memory,
+                                             w, on_frame=show)
         if ablate and model.kind == "recurrent":
-            for reset in RESETS:
-                acc = Scores(slack_max, bins, memory)
-                score(model, acc, float(e["pos_weight"]), reset)
-                ablations.setdefault(e["label"], {})[f"reset_{reset}"] = acc.summary()
+            ablations[e["label"]] = {
+                f"reset_{reset}": score_sequences(model, test, store, Scores(slack_max, bins, tracking),
+                                                  memory, w, reset).summary()
+                for reset in RESETS}
         log.info("evaluated %s %s on %d %s sequences", task, e["label"], len(test), SIDES[on])
-    prior, _ = target_prior(store, train)
-    baselines = {"prior": Scores(slack_max, bins, memory)}
-    if task == "tracking":
-        baselines["visible+prior"] = Scores(slack_max, bins, memory)
-    for s in test:
-        target = store.arrays(s)["target"]
-        for k in range(s.frames):
-            truth, mem = np.asarray(target[k]), bool(remembered[s.render_id][k])
-            group = groups[s.render_id][k]
-            baselines["prior"].update(prior, truth, mem, group=group)
-            if "visible+prior" in baselines:
-                baselines["visible+prior"].update(np.where(seen[s.render_id][k], 1.0, prior), truth, mem,
-                                                  group=group)
+    baselines = _score_baselines(tracking, store, train, test, memory, slack_max, bins)
     scores.update(baselines)
     positives = int(scores["prior"].all.pr.positives)
-
     qual = []
     if figures:
-        curves = {name: acc.all.pr.curves() for name, acc in scores.items()}
-        with open(out_dir / f"pr_{task}.csv", "w", newline="") as f:
-            wr = csv.writer(f)
-            wr.writerow(["task", "model", "slack_px", "threshold", "precision", "recall"])
-            for name, lines in curves.items():
-                for c in lines:
-                    for t, p, r in zip(c.thresholds, c.precision, c.recall, strict=True):
-                        wr.writerow([task, name, c.slack, f"{t:.4f}", "" if np.isnan(p) else f"{p:.6f}",
-                                     "" if np.isnan(r) else f"{r:.6f}"])
-        plot_pr(curves, out_dir / f"pr_{task}.png", f"{task}: precision-recall, slack on precision "
-                f"({SIDES[on]} sequences: {len(test)}, liquid pixels: {positives})")
-        qual = [QualitativeRow(f"{task}\n{rid} f{k}", d["_image"], d["_truth"],
-                               {e["label"]: d[e["label"]] for e in entries})
-                for (rid, k), d in sorted(shown.items(), key=lambda kv: (seqs[kv[0][0]].negative, kv[0]))]
-        if qual:
-            plot_qualitative(qual, out_dir / f"qualitative_{task}.png")
+        title = (f"{task}: precision-recall, slack on precision ({SIDES[on]} sequences: {len(test)}, "
+                 f"liquid pixels: {positives})")
+        qual = _write_figures(task, scores, entries, shown, seqs, out_dir, title)
     return {
         "scored_on": on,
         "test_sequences": test_ids,
         "frames": int(sum(s.frames for s in test)),
-        "memory_frames": int(sum(int(m.sum()) for m in remembered.values())) if memory else None,
+        "memory_frames": int(sum(int(m.remembered.sum()) for m in memory.values())) if tracking else None,
         "positive_pixels": positives,
         "models": {e["label"]: {"checkpoint": e["path"], "step": int(e["step"]),
                                 "wall_time_s": e.get("wall_time_s"),
@@ -441,3 +273,61 @@ def _evaluate_task(task: str, entries: list[dict[str, Any]], seqs: dict[str, Seq
                       "all_background": {"best_f1": 0.0, "recall": 0.0}},
         "qualitative": [r.caption.replace("\n", " ") for r in qual],
     }
+
+
+def _task_sequences(task: str, entries: list[dict[str, Any]], seqs: dict[str, Sequence], on: str
+                    ) -> tuple[list[str], list[Sequence], list[Sequence]]:
+    """(ids scored, sequences scored, training sequences) of one task's checkpoints; a
+    UserError when they differ in input size, leak, or name sequences not in the dataset."""
+    size = tuple(config_from_dict(entries[0]["config"]).data.size)
+    for e in entries[1:]:
+        if tuple(config_from_dict(e["config"]).data.size) != size:
+            raise UserError(f"{task}: checkpoints were trained at different input sizes")
+    test_ids = _check_split(entries, task, on)
+    missing = [i for i in test_ids + entries[0]["split"]["train"] if i not in seqs]
+    if missing:
+        raise UserError(f"{task}: sequence {missing[0]} of the checkpoint's split is not in "
+                        "the dataset (evaluate on the dataset it was trained on)")
+    return test_ids, [seqs[i] for i in test_ids], [seqs[i] for i in entries[0]["split"]["train"]]
+
+
+def _score_baselines(tracking: bool, store: FrameStore, train: list[Sequence], test: list[Sequence],
+                     memory: dict[str, MemoryFrames], slack_max: int, bins: int) -> dict[str, Scores]:
+    """The baselines scored on ``test``: the per-pixel prior over the ``train`` frames and,
+    for tracking, visible liquid plus the prior."""
+    prior, _ = target_prior(store, train)
+    baselines = {"prior": Scores(slack_max, bins, tracking)}
+    if tracking:
+        baselines["visible+prior"] = Scores(slack_max, bins, tracking)
+    for s in test:
+        target = store.arrays(s)["target"]
+        mem = memory[s.render_id]
+        for k in range(s.frames):
+            truth, remembered, group = np.asarray(target[k]), bool(mem.remembered[k]), mem.groups[k]
+            baselines["prior"].update(prior, truth, remembered, group=group)
+            if tracking:
+                baselines["visible+prior"].update(np.where(mem.visible[k], 1.0, prior), truth, remembered,
+                                                  group=group)
+    return baselines
+
+
+def _write_figures(task: str, scores: dict[str, Scores], entries: list[dict[str, Any]],
+                   shown: dict[tuple[str, int], dict[str, Any]], seqs: dict[str, Sequence], out_dir: Path,
+                   title: str) -> list[QualitativeRow]:
+    """``pr_<task>.csv``, ``pr_<task>.png`` and ``qualitative_<task>.png``; the figure's rows."""
+    curves = {name: acc.all.pr.curves() for name, acc in scores.items()}
+    with open(out_dir / f"pr_{task}.csv", "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["task", "model", "slack_px", "threshold", "precision", "recall"])
+        for name, lines in curves.items():
+            for c in lines:
+                for t, p, r in zip(c.thresholds, c.precision, c.recall, strict=True):
+                    wr.writerow([task, name, c.slack, f"{t:.4f}", "" if np.isnan(p) else f"{p:.6f}",
+                                 "" if np.isnan(r) else f"{r:.6f}"])
+    plot_pr(curves, out_dir / f"pr_{task}.png", title)
+    qual = [QualitativeRow(f"{task}\n{rid} f{k}", d["_image"], d["_truth"],
+                           {e["label"]: d[e["label"]] for e in entries})
+            for (rid, k), d in sorted(shown.items(), key=lambda kv: (seqs[kv[0][0]].negative, kv[0]))]
+    if qual:
+        plot_qualitative(qual, out_dir / f"qualitative_{task}.png")
+    return qual

@@ -40,9 +40,9 @@ from __future__ import annotations
 import logging
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import torch
 import torch.distributed as dist
@@ -54,11 +54,19 @@ from pourgen.errors import UserError
 from pourgen.records import read_json, write_json
 from train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
 from train.checkpoint import save_checkpoint as _save
-from train.config import TrainConfig, config_from_dict, config_to_dict, load_train_config, resolve_time_spans
+from train.config import (
+    TrainConfig,
+    build_network,
+    config_from_dict,
+    config_to_dict,
+    load_train_config,
+    resolve_time_spans,
+)
 from train.data import (
     ClipDataset,
     FrameStore,
     IndexRange,
+    Sequence,
     SequenceStreams,
     fixed_split,
     read_sequences,
@@ -67,14 +75,27 @@ from train.data import (
     target_prior,
     worker_init,
 )
-from train.models import MODELS, build_model
+from train.models import MODELS
+from train.scoring import validation_ap
 
 log = logging.getLogger("train")
 
-# a resumed run may change only how long it trains
-RESUMABLE_CHANGES = ("optim.crop_steps", "optim.full_steps", "optim.log_every", "optim.init_from",
-                     "optim.checkpoint_every", "optim.snapshot_every", "data.workers", "device",
-                     "threads")
+TAKEN = "taken"  # the resumed run goes on with the value given now
+KEPT = "kept"  # the resumed run keeps its checkpoint's value
+#: how a resumed run treats a config key whose value differs from its checkpoint's: a
+#: resumed run may change only how long it trains and how it reports and runs; a change
+#: of any other key is refused
+RESUME_RULES: dict[str, str] = {
+    "optim.crop_steps": TAKEN,  # how long it trains
+    "optim.full_steps": TAKEN,
+    "optim.log_every": TAKEN,  # how often it reports, saves and keeps snapshots
+    "optim.checkpoint_every": TAKEN,
+    "optim.snapshot_every": TAKEN,
+    "data.workers": TAKEN,  # where it runs
+    "device": TAKEN,
+    "threads": TAKEN,
+    "optim.init_from": KEPT,  # the weights it started from are the ones it was trained from
+}
 
 
 @dataclass(frozen=True)
@@ -106,26 +127,6 @@ def _setup_dist(cfg: TrainConfig) -> Dist:
             torch.cuda.set_device(device)
         return Dist(dist.get_rank(), world, device, owns)
     return Dist(0, 1, torch.device("cuda") if want_cuda else torch.device("cpu"))
-
-
-def model_kwargs(name: str, cfg: TrainConfig) -> dict[str, Any]:
-    """The keyword arguments of :func:`train.models.build_model` for ``name`` under ``cfg``."""
-    m = cfg.model
-    kw: dict[str, Any] = {"conv_channels": m.conv_channels, "fc_channels": m.fc_channels,
-                          "kernel_size": m.kernel_size, "pooled_layers": m.pooled_layers}
-    if name == "mfcnn":
-        kw["frames"] = m.frames
-    if name == "lstm":
-        kw["rec_channels"] = m.rec_channels
-    return kw
-
-
-def model_from_checkpoint(ckpt: Mapping[str, Any]) -> nn.Module:
-    """The network stored in a loaded checkpoint, weights restored, in eval mode."""
-    cfg = config_from_dict(ckpt["config"])
-    model = build_model(ckpt["model"], ckpt["task"], **model_kwargs(ckpt["model"], cfg))
-    model.load_state_dict(ckpt["state_dict"])
-    return model.eval()
 
 
 Carry = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]  # ((h, c), previous prediction)
@@ -182,21 +183,6 @@ def _carry_from(stored: list[Mapping[str, torch.Tensor] | None] | None, device: 
             for c in stored or []]
 
 
-@torch.no_grad()
-def validation_ap(model: nn.Module, seqs: list, store: FrameStore) -> float:
-    """AP at slack 0 of ``model`` (on the CPU, eval mode) over every frame of ``seqs``,
-    each sequence played from its first frame as at test."""
-    from train.evaluate import predict_sequence  # (evaluate imports this module)
-    from train.metrics import SlackPR
-
-    pr = SlackPR(0)
-    model.eval()
-    for seq in seqs:
-        for _, prob, truth, _ in predict_sequence(model, seq, store):
-            pr.update(prob, truth)
-    return pr.curve(0).average_precision()
-
-
 def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> list[str]:
     keys = []
     for k in sorted(set(stored) | set(given)):
@@ -208,17 +194,40 @@ def _diff(stored: dict[str, Any], given: dict[str, Any], prefix: str = "") -> li
     return keys
 
 
+def resumed_config(ckpt: Mapping[str, Any], cfg: TrainConfig, model: str, task: str, where: Path
+                   ) -> TrainConfig:
+    """The config a run resumed from ``ckpt`` (read from ``where``) goes on with, given
+    ``cfg`` now: the checkpoint's, with the keys :data:`RESUME_RULES` takes from ``cfg``;
+    a UserError when ``cfg`` changes any other key, or the network or the task."""
+    given = config_to_dict(cfg)
+    changed = _diff(ckpt["config"], given)
+    refused = [k for k in changed if k not in RESUME_RULES]
+    if refused or (ckpt["model"], ckpt["task"]) != (model, task):
+        raise UserError(f"cannot resume {where}: it was a {ckpt['model']} {ckpt['task']} run and "
+                        f"differs in {', '.join(refused) or 'model/task'}")
+    merged = config_to_dict(config_from_dict(ckpt["config"]))
+    for key in changed:
+        if RESUME_RULES[key] == TAKEN:
+            *sections, name = key.split(".")
+            node, value = merged, given
+            for section in sections:
+                node, value = node[section], value[section]
+            node[name] = value[name]
+    return config_from_dict(merged)
+
+
 def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_dir: Path,
-          model: str, task: str, overrides: Mapping[str, Any] | list[str] | None = None,
+          model: str, task: str, overrides: Mapping[Any, Any] | list[str] | None = None,
           resume: bool = False, label: str = "") -> Path:
     """Train network ``model`` on ``task`` over ``dataset_dir``; returns ``OUT/final.pt``.
 
-    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys;
-    time spans in seconds (``model.window_s``, ``optim.unroll_s``) are converted to
-    frames at the dataset's frame rate. With ``resume``, continues from ``OUT/last.pt``
-    (a finished run returns at once); without it, an ``out_dir`` that already holds a
-    run is an error. ``label``: the name the run is scored under (default ``model``;
-    e.g. ``cnn_frames``, a cnn given the lstm's labelled frames per update).
+    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys
+    (:func:`train.config.load_train_config`); time spans in seconds (``model.window_s``,
+    ``optim.unroll_s``) are converted to frames at the dataset's frame rate. With
+    ``resume``, continues from ``OUT/last.pt`` (a finished run returns at once;
+    :data:`RESUME_RULES` says what may change); without it, an ``out_dir`` that already
+    holds a run is an error. ``label``: the name the run is scored under (default
+    ``model``; e.g. ``cnn_frames``, a cnn given the lstm's labelled frames per update).
     """
     if model not in MODELS:
         raise UserError(f"unknown model {model!r}: allowed models are {', '.join(MODELS)}")
@@ -231,17 +240,7 @@ def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_
         return final
     if resume and last.is_file():
         ckpt = load_checkpoint(last)
-        changed = [k for k in _diff(ckpt["config"], config_to_dict(cfg)) if k not in RESUMABLE_CHANGES]
-        if changed or (ckpt["model"], ckpt["task"]) != (model, task):
-            raise UserError(f"cannot resume {last}: it was a {ckpt['model']} {ckpt['task']} run and "
-                            f"differs in {', '.join(changed) or 'model/task'}")
-        stored = config_from_dict(ckpt["config"])
-        cfg = replace(stored, optim=replace(stored.optim, crop_steps=cfg.optim.crop_steps,
-                                            full_steps=cfg.optim.full_steps,
-                                            log_every=cfg.optim.log_every,
-                                            checkpoint_every=cfg.optim.checkpoint_every),
-                      data=replace(stored.data, workers=cfg.data.workers),
-                      device=cfg.device, threads=cfg.threads)
+        cfg = resumed_config(ckpt, cfg, model, task, last)
     elif not resume and (final.is_file() or last.is_file()):
         raise UserError(f"{out_dir} already holds a training run: resume it or choose another output")
     return _run(cfg, Path(dataset_dir), out_dir, model, task, ckpt, label or model)
@@ -267,38 +266,73 @@ def split_of(cfg: TrainConfig, seqs: list) -> tuple[list, list, list]:
     return train_seqs, val_seqs, test_seqs
 
 
+@dataclass(frozen=True)
+class Split:
+    """The sequences a run trains on, chooses its weights by and is tested on."""
+
+    train: list[Sequence]
+    val: list[Sequence]
+    test: list[Sequence]
+
+    def ids(self) -> dict[str, list[str]]:
+        return {"train": [s.render_id for s in self.train], "test": [s.render_id for s in self.test],
+                "val": [s.render_id for s in self.val]}
+
+
+def _run_split(cfg: TrainConfig, dataset_dir: Path, ckpt: Mapping[str, Any] | None) -> Split:
+    """The run's split: :func:`split_of` for a new run; a resumed run keeps its own, even
+    if the dataset has grown (a UserError if one of its sequences is gone)."""
+    seqs = read_sequences(dataset_dir)
+    split = Split(*split_of(cfg, seqs))
+    if ckpt is None:
+        return split
+    by_id = {s.render_id: s for s in seqs}
+    kept = ckpt["split"]["train"] + ckpt["split"]["test"] + ckpt["split"].get("val", [])
+    lost = [i for i in kept if i not in by_id]
+    if lost:
+        raise UserError(f"cannot resume: sequence {lost[0]} of the run's split is not in {dataset_dir}")
+    return Split(*([by_id[i] for i in ckpt["split"].get(side, [])] for side in ("train", "val", "test")))
+
+
+def _phases(cfg: TrainConfig, kind: str) -> list[tuple[str, int, int, tuple[int, ...] | None]]:
+    """(phase, steps, batch, crop size) of each phase in order: crops, then full images
+    (the lstm only the latter: it starts from the crop-trained cnn instead)."""
+    phases = [("crop", cfg.optim.crop_steps, cfg.optim.crop_batch, tuple(cfg.data.crop_size)),
+              ("full", cfg.optim.full_steps, cfg.optim.batch, None)]
+    return phases[1:] if kind == "recurrent" else phases
+
+
 def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: str,
          ckpt: dict[str, Any] | None, label: str = "") -> Path:
+    """Train (or go on training, from ``ckpt``) through every phase; returns ``final.pt``."""
     torch.set_num_threads(cfg.threads)
     where = _setup_dist(cfg)
-    seqs = read_sequences(dataset_dir)
-    train_seqs, val_seqs, test_seqs = split_of(cfg, seqs)
-    if ckpt is not None:  # a resumed run keeps its split, even if the dataset has grown
-        by_id = {s.render_id: s for s in seqs}
-        kept = ckpt["split"]["train"] + ckpt["split"]["test"] + ckpt["split"].get("val", [])
-        lost = [i for i in kept if i not in by_id]
-        if lost:
-            raise UserError(f"cannot resume: sequence {lost[0]} of the run's split is not in {dataset_dir}")
-        train_seqs = [by_id[i] for i in ckpt["split"]["train"]]
-        test_seqs = [by_id[i] for i in ckpt["split"]["test"]]
-        val_seqs = [by_id[i] for i in ckpt["split"].get("val", [])]
-    size = tuple(cfg.data.size)
-    kind = MODELS[name].kind
+    split = _run_split(cfg, dataset_dir, ckpt)
     out_dir.mkdir(parents=True, exist_ok=True)
-    store = FrameStore.for_dataset(dataset_dir, task, size, cfg.threads)
-    for s in train_seqs:  # decode (or map) every training frame once, before any worker forks
+    store = FrameStore.for_dataset(dataset_dir, task, tuple(cfg.data.size), cfg.threads)
+    for s in split.train:  # decode (or map) every training frame once, before any worker forks
         store.arrays(s)
-    last = out_dir / "last.pt"
-
     init_from = ""
-    if kind == "recurrent":
+    if MODELS[name].kind == "recurrent":
         init_from = cfg.optim.init_from or ""
         if not init_from:  # the paper: the lstm starts from the crop-trained cnn
             init_from = str(_crop_trained_cnn(cfg, dataset_dir, out_dir / "cnn_crop", task))
             cfg = replace(cfg, optim=replace(cfg.optim, init_from=init_from))
+    run = _Training.start(cfg, where, name, task, label, dataset_dir, out_dir, store, split, ckpt,
+                          init_from)
+    carry, run.started = None, time.time()
+    for phase in _phases(cfg, run.kind):
+        carry = run.train_phase(*phase, carry)
+    run.finish(carry)
+    return out_dir / "final.pt"
 
+
+def _network(cfg: TrainConfig, name: str, task: str, init_from: str, ckpt: Mapping[str, Any] | None,
+             where: Dist) -> tuple[nn.Module, torch.optim.Optimizer]:
+    """The network (seeded; from the lstm's cnn, or from ``ckpt``) on its device, and its
+    optimizer."""
     torch.manual_seed(cfg.seed)
-    net = build_model(name, task, **model_kwargs(name, cfg))
+    net = build_network(name, task, cfg)
     if ckpt is None and init_from:
         # the cnn's trained weights, not the moving average its checkpoint is scored by:
         # early in training the average still holds much of the random initialisation
@@ -308,163 +342,224 @@ def _run(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, name: str, task: st
         log.info("lstm initialised from %s (%d tensors)", init_from, len(copied))
     net.to(where.device)
     opt = torch.optim.Adam(net.parameters(), lr=cfg.optim.lr, weight_decay=cfg.optim.weight_decay)
-
     if ckpt is not None:
         net.load_state_dict(ckpt.get("trained_state_dict") or ckpt["state_dict"])
         opt.load_state_dict(ckpt["optimizer"])
-        pos_weight = float(ckpt["pos_weight"])
-        positive_rate = float(ckpt["positive_rate"])
-    else:
-        _, positive_rate = target_prior(store, train_seqs)  # over every training frame
-        pos_weight = cfg.optim.pos_weight or min(
-            cfg.optim.max_pos_weight, (1 - positive_rate) / max(positive_rate, 1e-6))
-        if not init_from:  # (the lstm keeps the output layer of the cnn it starts from)
-            # start at the best constant prediction of the weighted loss, w p / (w p + 1 - p)
-            wp = pos_weight * positive_rate
-            net.init_output_prior(wp / (wp + 1 - positive_rate))
-    criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
-    module = net
-    decay = cfg.optim.average
-    averaged = None  # the moving average of the weights, when optim.average > 0
-    if decay > 0:
-        averaged = {k: v.detach().clone() for k, v in module.state_dict().items()}
-        if ckpt is not None:
-            averaged = {k: v.to(where.device) for k, v in ckpt["state_dict"].items()}
-    if where.world > 1:
-        net = nn.parallel.DistributedDataParallel(
-            net, device_ids=[where.device.index] if where.device.type == "cuda" else None)
+    return net, opt
 
-    writer = None
-    if where.main:
-        from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out_dir / "tb"))
-        write_json(out_dir / "config.json", {"model": name, "task": task,
-                                             "config": config_to_dict(cfg)})
-    base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task, "label": label or name,
-            "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir),
-            "split": {"train": [s.render_id for s in train_seqs],
-                      "test": [s.render_id for s in test_seqs],
-                      "val": [s.render_id for s in val_seqs]},
-            "pos_weight": pos_weight, "positive_rate": positive_rate,
-            "version": __version__, "torch": str(torch.__version__), "init_from": init_from or None}
+def _loss_weighting(cfg: TrainConfig, net: nn.Module, store: FrameStore, split: Split, init_from: str,
+                    ckpt: Mapping[str, Any] | None) -> tuple[float, float]:
+    """(pos_weight, positive rate) of the loss: the checkpoint's, or from the training
+    split's positive rate, the network's output then started at the best constant."""
+    if ckpt is not None:
+        return float(ckpt["pos_weight"]), float(ckpt["positive_rate"])
+    _, positive_rate = target_prior(store, split.train)  # over every training frame
+    pos_weight = cfg.optim.pos_weight or min(
+        cfg.optim.max_pos_weight, (1 - positive_rate) / max(positive_rate, 1e-6))
+    if not init_from:  # (the lstm keeps the output layer of the cnn it starts from)
+        # start at the best constant prediction of the weighted loss, w p / (w p + 1 - p)
+        wp = pos_weight * positive_rate
+        net.init_output_prior(wp / (wp + 1 - positive_rate))
+    return pos_weight, positive_rate
 
-    # training wall time over every call that worked on this run (a resumed run adds on)
-    wall_before = float(ckpt.get("wall_time_s") or 0.0) if ckpt is not None else 0.0
-    called = time.time()
 
-    def wall_time() -> float:
-        return round(wall_before + time.time() - called, 1)
+@dataclass
+class _Training:
+    """One run's state while it trains: the network and its optimizer, the moving
+    average of its weights, where it writes, and the validation scores so far."""
 
-    def checkpoint(path: Path, phase: str, step: int, done: bool, carry: Carries | None = None,
-                   optimizer: bool = True) -> None:
+    cfg: TrainConfig
+    where: Dist
+    name: str
+    task: str
+    out_dir: Path
+    store: FrameStore
+    split: Split
+    ckpt: dict[str, Any] | None
+    module: nn.Module  # the network itself (net: wrapped for DistributedDataParallel)
+    net: nn.Module
+    opt: torch.optim.Optimizer
+    criterion: nn.Module
+    averaged: dict[str, torch.Tensor] | None  # the moving average of the weights (optim.average > 0)
+    writer: Any  # TensorBoard's, on rank 0
+    base: dict[str, Any]  # what every checkpoint of the run holds
+    wall_before: float  # training seconds of earlier calls
+    called: float  # when this call started
+    scorer: nn.Module | None  # a CPU copy of the network that the validation set scores
+    val_scores: dict[str, float] = field(default_factory=dict)  # snapshot step -> validation AP
+    started: float = 0.0  # when the first phase started (for the logs)
+
+    @property
+    def kind(self) -> str:
+        return MODELS[self.name].kind
+
+    @classmethod
+    def start(cls, cfg: TrainConfig, where: Dist, name: str, task: str, label: str, dataset_dir: Path,
+              out_dir: Path, store: FrameStore, split: Split, ckpt: dict[str, Any] | None,
+              init_from: str) -> "_Training":
+        """The run set up to train: network, optimizer, loss, average, logs, counters."""
+        net, opt = _network(cfg, name, task, init_from, ckpt, where)
+        pos_weight, positive_rate = _loss_weighting(cfg, net, store, split, init_from, ckpt)
+        criterion = nn.BCEWithLogitsLoss(pos_weight=torch.tensor(pos_weight, device=where.device))
+        module, averaged = net, None
+        if cfg.optim.average > 0:
+            averaged = {k: v.detach().clone() for k, v in module.state_dict().items()}
+            if ckpt is not None:
+                averaged = {k: v.to(where.device) for k, v in ckpt["state_dict"].items()}
+        if where.world > 1:
+            net = nn.parallel.DistributedDataParallel(
+                net, device_ids=[where.device.index] if where.device.type == "cuda" else None)
+        writer = None
         if where.main:
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(str(out_dir / "tb"))
+            write_json(out_dir / "config.json", {"model": name, "task": task, "config": config_to_dict(cfg)})
+        base = {"format": CHECKPOINT_FORMAT, "model": name, "task": task, "label": label or name,
+                "config": config_to_dict(cfg), "dataset_dir": str(dataset_dir), "split": split.ids(),
+                "pos_weight": pos_weight, "positive_rate": positive_rate,
+                "version": __version__, "torch": str(torch.__version__), "init_from": init_from or None}
+        # training wall time over every call that worked on this run (a resumed run adds on)
+        wall_before = float(ckpt.get("wall_time_s") or 0.0) if ckpt is not None else 0.0
+        called = time.time()
+        val_scores: dict[str, float] = {}
+        if split.val and ckpt is not None and (out_dir / "val.json").is_file():
+            val_scores = read_json(out_dir / "val.json")["ap"]
+        scorer = build_network(name, task, cfg) if split.val else None
+        return cls(cfg, where, name, task, out_dir, store, split, ckpt, module, net, opt, criterion,
+                   averaged, writer, base, wall_before, called, scorer, val_scores)
+
+    def wall_time(self) -> float:
+        return round(self.wall_before + time.time() - self.called, 1)
+
+    def weights(self) -> dict[str, torch.Tensor]:
+        """The weights checkpoints are scored by: the moving average, else the trained ones."""
+        return self.module.state_dict() if self.averaged is None else self.averaged
+
+    def checkpoint(self, path: Path, phase: str, step: int, done: bool, carry: Carries | None = None,
+                   optimizer: bool = True) -> None:
+        if self.where.main:
             path.parent.mkdir(parents=True, exist_ok=True)
-            weights = module.state_dict()
-            _save(path, {**base, "state_dict": weights if averaged is None else averaged,
-                         "trained_state_dict": None if averaged is None else weights,
-                         "optimizer": opt.state_dict() if optimizer else None,
+            weights = self.module.state_dict()
+            _save(path, {**self.base, "state_dict": weights if self.averaged is None else self.averaged,
+                         "trained_state_dict": None if self.averaged is None else weights,
+                         "optimizer": self.opt.state_dict() if optimizer else None,
                          "phase": phase, "step": step, "done": done,
-                         "carry": _carry_to_cpu(carry), "wall_time_s": wall_time()})
+                         "carry": _carry_to_cpu(carry), "wall_time_s": self.wall_time()})
 
-    val_file = out_dir / "val.json"
-    val_scores: dict[str, float] = {}  # snapshot step -> validation AP
-    if val_seqs and ckpt is not None and val_file.is_file():
-        val_scores = read_json(val_file)["ap"]
-
-    scorer = build_model(name, task, **model_kwargs(name, cfg)) if val_seqs else None
-
-    def validate(step: int) -> None:
-        if scorer is None or not where.main:
+    def validate(self, step: int) -> None:
+        """Score the weights at ``step`` on the validation set, into ``OUT/val.json``."""
+        if self.scorer is None or not self.where.main:
             return
-        scorer.load_state_dict({k: v.cpu() for k, v in
-                                (module.state_dict() if averaged is None else averaged).items()})
-        val_scores[str(step)] = round(validation_ap(scorer, val_seqs, store), 6)
-        log.info("%s %s validation AP %.4f at %d", task, name, val_scores[str(step)], step)
-        write_json(val_file, {"sequences": [s.render_id for s in val_seqs], "ap": val_scores})
+        self.scorer.load_state_dict({k: v.cpu() for k, v in self.weights().items()})
+        self.val_scores[str(step)] = round(validation_ap(self.scorer, self.split.val, self.store), 6)
+        log.info("%s %s validation AP %.4f at %d", self.task, self.name, self.val_scores[str(step)], step)
+        write_json(self.out_dir / "val.json", {"sequences": [s.render_id for s in self.split.val],
+                                               "ap": self.val_scores})
 
-    phases = [("crop", cfg.optim.crop_steps, cfg.optim.crop_batch, tuple(cfg.data.crop_size)),
-              ("full", cfg.optim.full_steps, cfg.optim.batch, None)]
-    if kind == "recurrent":  # starts from the crop-trained cnn instead
-        phases = phases[1:]
-    order = [p[0] for p in phases]
-    start = time.time()
-    for phase, steps, batch_size, crop in phases:
-        first = 0
-        if ckpt is not None:  # resuming: skip earlier phases, continue the current one
-            if order.index(phase) < order.index(ckpt["phase"]):
-                continue
-            if phase == ckpt["phase"]:
-                first = min(int(ckpt["step"]), steps)
-        net.train()
-        if kind == "recurrent":
-            streams = SequenceStreams(store, train_seqs, cfg.optim.streams or batch_size,
+    def first_step(self, phase: str, steps: int) -> int | None:
+        """Where ``phase`` starts: 0, the checkpoint's step when resuming in it, None when
+        a resumed run is past it."""
+        if self.ckpt is None:
+            return 0
+        order = [p[0] for p in _phases(self.cfg, self.kind)]
+        if order.index(phase) < order.index(self.ckpt["phase"]):
+            return None
+        return min(int(self.ckpt["step"]), steps) if phase == self.ckpt["phase"] else 0
+
+    def batches(self, phase: str, first: int, steps: int, batch_size: int, crop: tuple[int, ...] | None
+                ) -> tuple[Iterator[tuple[int, dict[str, torch.Tensor]]], Carries | None]:
+        """(step, batch) from ``first`` to ``steps`` of ``phase``, and the lstm's carries
+        at ``first`` (None for the others)."""
+        cfg, where = self.cfg, self.where
+        if self.kind == "recurrent":
+            streams = SequenceStreams(self.store, self.split.train, cfg.optim.streams or batch_size,
                                       cfg.optim.unroll, seed=cfg.seed + 1, rank=where.rank,
                                       batch=batch_size)
-            resumed = ckpt is not None and ckpt["phase"] == phase and first > 0
-            carry = (_carry_from(ckpt.get("carry"), where.device) if resumed
-                     else warm_carry(net, streams, where.device))
-            batches = ((step, streams.batch(step)) for step in range(first, steps))
+            resumed = self.ckpt is not None and self.ckpt["phase"] == phase and first > 0
+            carry = (_carry_from(self.ckpt.get("carry"), where.device) if resumed
+                     else warm_carry(self.net, streams, where.device))
+            return ((step, streams.batch(step)) for step in range(first, steps)), carry
+        clip = 1 if self.kind == "frame" else cfg.model.frames
+        data = ClipDataset(self.store, self.split.train, clip, seed=cfg.seed + (phase == "full"),
+                           rank=where.rank, pad_start=(self.kind == "window"), crop=crop)
+        loader = DataLoader(data, batch_size=batch_size,
+                            sampler=IndexRange(first * batch_size, steps * batch_size),
+                            num_workers=cfg.data.workers, worker_init_fn=worker_init,
+                            pin_memory=where.device.type == "cuda")
+        return enumerate(loader, start=first), None
+
+    def update(self, batch: dict[str, torch.Tensor], carry: Carries | None) -> float:
+        """One optimizer step on ``batch`` (the lstm's group carry moved on in place); its loss."""
+        if self.kind == "recurrent":
+            g = batch["group"]
+            loss, carry[g] = recurrent_loss(self.net, batch, carry[g], self.criterion, self.where.device)
         else:
-            carry = None
-            clip = 1 if kind == "frame" else cfg.model.frames
-            data = ClipDataset(store, train_seqs, clip, seed=cfg.seed + (phase == "full"),
-                               rank=where.rank, pad_start=(kind == "window"), crop=crop)
-            loader = DataLoader(data, batch_size=batch_size,
-                                sampler=IndexRange(first * batch_size, steps * batch_size),
-                                num_workers=cfg.data.workers, worker_init_fn=worker_init,
-                                pin_memory=where.device.type == "cuda")
-            batches = enumerate(loader, start=first)
+            loss = _loss(self.net, self.kind, batch, self.criterion, self.where.device)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.cfg.optim.grad_clip > 0:
+            nn.utils.clip_grad_norm_(self.net.parameters(), self.cfg.optim.grad_clip)
+        self.opt.step()
+        if self.averaged is not None:
+            decay = self.cfg.optim.average
+            with torch.no_grad():
+                for k, v in self.module.state_dict().items():
+                    self.averaged[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
+        return float(loss.detach())
+
+    def train_phase(self, phase: str, steps: int, batch_size: int, crop: tuple[int, ...] | None,
+                    carry: Carries | None) -> Carries | None:
+        """Train ``phase`` to ``steps`` (logging, snapshots, checkpoints on the way); the
+        carries it ends with (``carry`` as given when a resumed run is past it)."""
+        first = self.first_step(phase, steps)
+        if first is None:
+            return carry
+        self.net.train()
+        batches, carry = self.batches(phase, first, steps, batch_size, crop)
+        o, last = self.cfg.optim, self.out_dir / "last.pt"
         for step, batch in batches:
-            if kind == "recurrent":
-                g = batch["group"]
-                loss, carry[g] = recurrent_loss(net, batch, carry[g], criterion, where.device)
-            else:
-                loss = _loss(net, kind, batch, criterion, where.device)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.optim.grad_clip > 0:
-                nn.utils.clip_grad_norm_(net.parameters(), cfg.optim.grad_clip)
-            opt.step()
-            if averaged is not None:
-                with torch.no_grad():
-                    for k, v in module.state_dict().items():
-                        averaged[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
-            loss_value, done_steps = float(loss.detach()), step + 1
-            if writer is not None and (done_steps % cfg.optim.log_every == 0 or done_steps == steps):
-                writer.add_scalar(f"{phase}/loss", loss_value, done_steps)
-                log.info("%s %s %s step %d/%d loss %.4f (%.0f s)", task, name, phase, done_steps,
-                         steps, loss_value, time.time() - start)
-            every, at_end = cfg.optim.snapshot_every, done_steps == steps
+            loss_value, done_steps = self.update(batch, carry), step + 1
+            if self.writer is not None and (done_steps % o.log_every == 0 or done_steps == steps):
+                self.writer.add_scalar(f"{phase}/loss", loss_value, done_steps)
+                log.info("%s %s %s step %d/%d loss %.4f (%.0f s)", self.task, self.name, phase,
+                         done_steps, steps, loss_value, time.time() - self.started)
+            at_end = done_steps == steps
             # (the last weights are a snapshot too when the validation set chooses; scored
             # before last.pt moves past them, so a resumed run has every score)
-            if phase == "full" and every and (done_steps % every == 0 and not at_end
-                                              or at_end and val_seqs):
-                checkpoint(out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase,
-                           done_steps, at_end, optimizer=False)
-                validate(done_steps)
-            if done_steps % cfg.optim.checkpoint_every == 0 and done_steps < steps:
-                checkpoint(last, phase, done_steps, False, carry)
-        checkpoint(last, phase, steps, True, carry)
+            if phase == "full" and o.snapshot_every and (done_steps % o.snapshot_every == 0 and not at_end
+                                                         or at_end and self.split.val):
+                self.checkpoint(self.out_dir / "snapshots" / f"full_{done_steps:06d}.pt", phase,
+                                done_steps, at_end, optimizer=False)
+                self.validate(done_steps)
+            if done_steps % o.checkpoint_every == 0 and done_steps < steps:
+                self.checkpoint(last, phase, done_steps, False, carry)
+        self.checkpoint(last, phase, steps, True, carry)
         if phase == "crop":
-            checkpoint(out_dir / "crop.pt", phase, steps, True)
-    if writer is not None:
-        writer.close()
-    if val_seqs and where.main and cfg.optim.full_steps > 0:  # (not a crop-only run)
-        best = max(sorted(val_scores, key=int), key=lambda k: val_scores[k])  # earliest of ties
-        chosen = load_checkpoint(out_dir / "snapshots" / f"full_{int(best):06d}.pt")
-        _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None, "wall_time_s": wall_time(),
-                                     "selected": {"step": int(best), "val_ap": val_scores[best],
-                                                  "last_step": cfg.optim.full_steps}})
-        log.info("%s %s: final.pt holds the weights at %s (validation AP %.4f)", task, name, best,
-                 val_scores[best])
-    else:
-        checkpoint(out_dir / "final.pt", "full", cfg.optim.full_steps, True, carry)
-    if where.world > 1:
-        dist.barrier()  # the others wait until rank 0 has written
-        if where.owns_group:
-            dist.destroy_process_group()
-    return out_dir / "final.pt"
+            self.checkpoint(self.out_dir / "crop.pt", phase, steps, True)
+        return carry
+
+    def finish(self, carry: Carries | None) -> None:
+        """``final.pt``: the snapshot the validation set scored best (earliest of ties),
+        else the last weights; then the other ranks may go on."""
+        if self.writer is not None:
+            self.writer.close()
+        scores, out_dir = self.val_scores, self.out_dir
+        if self.split.val and self.where.main and self.cfg.optim.full_steps > 0:  # (not a crop-only run)
+            best = max(sorted(scores, key=int), key=lambda k: scores[k])
+            chosen = load_checkpoint(out_dir / "snapshots" / f"full_{int(best):06d}.pt")
+            _save(out_dir / "final.pt", {**chosen, "done": True, "carry": None, "wall_time_s": self.wall_time(),
+                                         "selected": {"step": int(best), "val_ap": scores[best],
+                                                      "last_step": self.cfg.optim.full_steps}})
+            log.info("%s %s: final.pt holds the weights at %s (validation AP %.4f)", self.task, self.name,
+                     best, scores[best])
+        else:
+            self.checkpoint(out_dir / "final.pt", "full", self.cfg.optim.full_steps, True, carry)
+        if self.where.world > 1:
+            dist.barrier()  # the others wait until rank 0 has written
+            if self.where.owns_group:
+                dist.destroy_process_group()
 
 
 def _crop_trained_cnn(cfg: TrainConfig, dataset_dir: Path, out_dir: Path, task: str) -> Path:

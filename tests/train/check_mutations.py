@@ -32,11 +32,11 @@ MUTATIONS = {
         "tests/train/test_train_models.py"),
     "the training loop ignoring the carried state and prediction": (
         "train/loop.py",
-        "                loss, carry[g] = recurrent_loss(net, batch, carry[g], criterion, where.device)",
-        "                loss, carry[g] = recurrent_loss(net, batch, None, criterion, where.device)",
+        "            loss, carry[g] = recurrent_loss(self.net, batch, carry[g], self.criterion, self.where.device)",
+        "            loss, carry[g] = recurrent_loss(self.net, batch, None, self.criterion, self.where.device)",
         LOOP + "test_lstm_trains_on_its_own_carried_predictions"),
     "the state reset per evaluation chunk": (
-        "train/evaluate.py",
+        "train/predict.py",
         "            out, state, prev = model(x[None], prev, state, return_state=True)",
         "            out, state, prev = model(x[None], None, None, return_state=True)",
         LOOP + "test_evaluation_carries_the_lstm_state_through_a_sequence"),
@@ -48,10 +48,10 @@ MUTATIONS = {
         "            state = self.cell(torch.cat([feats[:, step], r], dim=1), self.zero_state(feats[:, step]))",
         "tests/train/test_train_learning.py::test_tracking_networks_beat_trivial_baselines"),
     "every other frame scored": (
-        "train/evaluate.py",
-        "            for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n",
-        "            for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n"
-        "                if k % 2:\n                    continue\n",
+        "train/scoring.py",
+        "        for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n",
+        "        for k, prob, truth, x in predict_sequence(model, s, store, reset=reset):\n"
+        "            if k % 2:\n                continue\n",
         LOOP + "test_lstm_from_crop_cnn_and_evaluation_outputs"),
 }
 

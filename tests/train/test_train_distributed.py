@@ -7,7 +7,7 @@ import sys
 import pytest
 import torch
 
-from train.loop import load_checkpoint
+from train.checkpoint import load_checkpoint
 
 SCRIPT = """
 import json, sys

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import torch
 
+from train.checkpoint import load_checkpoint, model_from_checkpoint
 from train.data import FrameStore, read_sequences
 from train.evaluate import evaluate, memory_use
-from train.loop import load_checkpoint, train
+from train.loop import train
 from train.models import build_model
 
 CONFIG = {
@@ -31,8 +32,6 @@ def assert_uses_memory(checkpoint, dataset, test_ids):
     at least a tenth when every frame is seen alone."""
     seqs = {s.render_id: s for s in read_sequences(dataset)}
     store = FrameStore.for_dataset(dataset, "tracking", (64, 48))
-    from train.loop import model_from_checkpoint
-
     got = memory_use(model_from_checkpoint(load_checkpoint(checkpoint)), [seqs[i] for i in test_ids], store)
     assert got["drop"] >= 0.1, got
     return got

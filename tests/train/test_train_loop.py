@@ -7,11 +7,13 @@ import pytest
 import torch
 
 from pourgen.errors import UserError
+from train.checkpoint import load_checkpoint, model_from_checkpoint
 from train.config import load_train_config
 from train.data import FrameStore, load_frame, read_sequences
-from train.evaluate import evaluate, predict_sequence
-from train.loop import load_checkpoint, model_from_checkpoint, train
+from train.evaluate import evaluate
+from train.loop import train
 from train.models import LSTMCNN
+from train.predict import predict_sequence
 
 TINY = {
     "threads": 1,
@@ -211,7 +213,7 @@ def test_checkpoints_are_written_whole_and_synced(tmp_path, monkeypatch):
 
     import pourgen.records
     from pourgen.errors import DiskFull
-    from train.loop import _save
+    from train.checkpoint import save_checkpoint as _save
 
     synced = []
     real_fsync = os.fsync
@@ -377,3 +379,59 @@ def test_memory_groups_and_the_lstm_ablation(synthetic_dataset, tmp_path):
         list(predict_sequence(model_from_checkpoint(load_checkpoint(
             train(TINY, synthetic_dataset, tmp_path / "cnn", "cnn", "tracking", {}, False))), seq, store,
             reset="state"))
+
+
+def test_resume_rules_take_or_keep_every_key_they_name():
+    """Each key that :data:`RESUME_RULES` lets a resumed run change takes the new value
+    (or keeps the checkpoint's, where the rule says so); any other change is refused."""
+    from train.config import config_from_dict, config_to_dict
+    from train.loop import KEPT, RESUME_RULES, TAKEN, resumed_config
+
+    stored = load_train_config(TINY, "tracking")
+    ckpt = {"config": config_to_dict(stored), "model": "cnn", "task": "tracking"}
+    given = config_to_dict(stored)
+    for key in RESUME_RULES:
+        *sections, name = key.split(".")
+        node = given
+        for section in sections:
+            node = node[section]
+        old = node[name]
+        node[name] = {"auto": "cpu", "cpu": "auto"}.get(old, old + 1 if isinstance(old, int) else "other.pt")
+    got = config_to_dict(resumed_config(ckpt, config_from_dict(given), "cnn", "tracking", "last.pt"))
+    for key, rule in RESUME_RULES.items():
+        *sections, name = key.split(".")
+        a, b, s = got, given, ckpt["config"]
+        for section in sections:
+            a, b, s = a[section], b[section], s[section]
+        assert a[name] == (b[name] if rule == TAKEN else s[name]) != (s[name] if rule == TAKEN else b[name]), key
+        assert rule in (TAKEN, KEPT)
+    with pytest.raises(UserError, match="differs in optim.lr"):
+        resumed_config(ckpt, load_train_config(TINY, "tracking", {"optim.lr": 0.5}), "cnn", "tracking", "last.pt")
+    with pytest.raises(UserError, match="model/task"):
+        resumed_config(ckpt, stored, "mfcnn", "tracking", "last.pt")
+
+
+def test_a_resumed_run_keeps_snapshots_at_its_new_snapshot_every(synthetic_dataset, tmp_path):
+    """optim.snapshot_every may change on resume, and then it counts: a run trained 2
+    steps without snapshots, resumed to 4 with one every step, keeps the weights at 3
+    (the last weights are final.pt) and holds the new value in its config."""
+    over = {"optim.crop_steps": 0, "optim.checkpoint_every": 1, "optim.snapshot_every": 0}
+    part = train(TINY, synthetic_dataset, tmp_path / "run", "cnn", "detection", {**over, "optim.full_steps": 2}, False)
+    part.unlink()
+    final = train(TINY, synthetic_dataset, tmp_path / "run", "cnn", "detection",
+                  {**over, "optim.full_steps": 4, "optim.snapshot_every": 1}, True)
+    assert sorted(p.name for p in (tmp_path / "run" / "snapshots").iterdir()) == ["full_000003.pt"]
+    assert load_checkpoint(final)["config"]["optim"]["snapshot_every"] == 1
+
+
+def test_validation_scores_what_evaluation_scores(synthetic_dataset, tmp_path):
+    """The AP a snapshot is chosen by during training is the slack-0 AP that evaluation
+    on the validation pours gives the same weights: one scorer."""
+    over = {"optim.crop_steps": 0, "optim.full_steps": 4, "data.val_fraction": 0.3, "optim.snapshot_every": 2}
+    train(TINY, synthetic_dataset, tmp_path / "run", "mfcnn", "tracking", over, False)
+    chosen_by = json.loads((tmp_path / "run" / "val.json").read_text())["ap"]
+    assert set(chosen_by) == {"2", "4"}
+    for step, ap in chosen_by.items():
+        snapshot = tmp_path / "run" / "snapshots" / f"full_{int(step):06d}.pt"
+        got = evaluate([snapshot], synthetic_dataset, tmp_path / f"eval{step}", 0, figures=False, on="val")
+        assert round(got["tasks"]["tracking"]["models"]["mfcnn"]["slack_0"]["ap"], 6) == ap

@@ -7,10 +7,11 @@ import pytest
 from train_synthetic import write_synthetic_dataset
 
 from pourgen.errors import UserError
+from train.checkpoint import load_checkpoint
 from train.compare import main as compare_main
 from train.data import read_sequences
 from train.evaluate import LEDGER, evaluate, fingerprint, read_test_scorings
-from train.loop import load_checkpoint, train
+from train.loop import train
 
 SEALED = {
     "threads": 1,
