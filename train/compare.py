@@ -48,7 +48,7 @@ from pourgen.errors import UserError
 from pourgen.records import read_json, write_json
 from train.budget import update_budget
 from train.checkpoint import load_checkpoint
-from train.config import config_from_dict, load_train_config, resolve_time_spans
+from train.config import Overrides, config_from_dict, load_train_config, parse_sets, resolve_time_spans
 from train.data import read_sequences, sequence_fps
 from train.evaluate import evaluate
 from train.loop import train
@@ -82,7 +82,7 @@ def network_of(run: str) -> str:
 
 
 def lstm_frames_per_update(dataset_dir: Path, config: Path | str | Mapping[str, Any] | None,
-                           task: str, overrides: Mapping[str, Any]) -> int:
+                           task: str, overrides: Overrides) -> int:
     """The labelled frames of one lstm update under ``config`` (batch x unroll frames,
     the unroll converted from seconds at the dataset's frame rate when so set)."""
     cfg = load_train_config(config, task, dict(overrides))
@@ -91,7 +91,7 @@ def lstm_frames_per_update(dataset_dir: Path, config: Path | str | Mapping[str, 
 
 
 def run_comparison(dataset_dir: Path, out_dir: Path, config: Path | str | Mapping[str, Any] | None = "smoke",
-                   overrides: Mapping[str, Any] | None = None, tasks: tuple[str, ...] = ("detection", "tracking"),
+                   overrides: Overrides | None = None, tasks: tuple[str, ...] = ("detection", "tracking"),
                    models: tuple[str, ...] = ("cnn", "mfcnn", "lstm"), slack_max: int = 5,
                    docs_dir: Path | None = None, final: bool = False, again: bool = False) -> dict[str, Any]:
     """Train every model on every task, evaluate them together, return the metrics
@@ -259,7 +259,7 @@ def summarise(per_task: dict[str, dict[int, dict[str, Any]]], curves: dict[int, 
 
 
 def run_seeds(dataset_dir: Path, out_dir: Path, config: Path | str | Mapping[str, Any] | None = "smoke",
-              overrides: Mapping[str, Any] | None = None, seeds: tuple[int, ...] = (0, 1, 2),
+              overrides: Overrides | None = None, seeds: tuple[int, ...] = (0, 1, 2),
               tasks: tuple[str, ...] = ("detection", "tracking"),
               models: tuple[str, ...] = ("cnn", "mfcnn", "lstm"), slack_max: int = 5,
               final: bool = False, again: bool = False) -> dict[str, Any]:
@@ -379,10 +379,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --final: score a configuration's test pours a second time")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    from pourgen.config import parse_override
-
     try:
-        overrides = dict((".".join(k), v) for k, v in map(parse_override, args.overrides))
+        overrides = parse_sets(args.overrides)
         if args.again and not args.final:
             raise UserError("--again only goes with --final")
         run_seeds(args.dataset, args.out, args.config, overrides, tuple(args.seeds), tuple(args.tasks),

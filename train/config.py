@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from pourgen.config import _check, apply_overrides, from_mapping, read_config_file, setting, to_dict
+from pourgen.config import _check, apply_overrides, from_mapping, parse_override, read_config_file, setting, to_dict
 from pourgen.errors import UserError
 from train.models import TASKS, build_model
 
@@ -132,11 +132,23 @@ def _merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """``{"a.b": v}`` (or already nested ``{"a": {"b": v}}``) as a nested mapping."""
+# overrides by key: a dotted name ("optim.lr") or the path :func:`parse_sets` parsed
+Overrides = Mapping[str | tuple[str, ...], Any]
+
+
+def parse_sets(texts: list[str] | tuple[str, ...]) -> dict[tuple[str, ...], Any]:
+    """``--set section.key=value`` texts parsed, once, into overrides keyed by their path:
+    ``["optim.lr=1e-4"]`` -> ``{("optim", "lr"): 1e-4}``; what :func:`load_train_config`
+    applies as it is."""
+    return {tuple(parts): value for parts, value in map(parse_override, texts)}
+
+
+def _dotted(overrides: Overrides) -> dict[str, Any]:
+    """``{"a.b": v}``, ``{("a", "b"): v}`` (or already nested ``{"a": {"b": v}}``) as a
+    nested mapping; later keys win."""
     out: dict[str, Any] = {}
     for key, value in overrides.items():
-        parts = str(key).split(".")
+        parts = list(key) if isinstance(key, tuple) else str(key).split(".")
         node = out
         for part in parts[:-1]:
             node = node.setdefault(part, {})
@@ -147,7 +159,7 @@ def _dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def load_train_config(config: Path | str | Mapping[str, Any] | None, task: str,
-                      overrides: Mapping[str, Any] | list[str] | tuple[str, ...] | None = None
+                      overrides: Overrides | list[str] | tuple[str, ...] | None = None
                       ) -> TrainConfig:
     """The resolved :class:`TrainConfig` of ``task`` from a file path, the name of a
     shipped config (``smoke``, ``paper_detection``, ``paper_tracking``) or a mapping."""

@@ -55,6 +55,7 @@ from pourgen.records import read_json, write_json
 from train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint
 from train.checkpoint import save_checkpoint as _save
 from train.config import (
+    Overrides,
     TrainConfig,
     build_network,
     config_from_dict,
@@ -217,17 +218,18 @@ def resumed_config(ckpt: Mapping[str, Any], cfg: TrainConfig, model: str, task: 
 
 
 def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_dir: Path,
-          model: str, task: str, overrides: Mapping[Any, Any] | list[str] | None = None,
+          model: str, task: str, overrides: Overrides | list[str] | None = None,
           resume: bool = False, label: str = "") -> Path:
     """Train network ``model`` on ``task`` over ``dataset_dir``; returns ``OUT/final.pt``.
 
-    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: dotted keys
-    (:func:`train.config.load_train_config`); time spans in seconds (``model.window_s``,
-    ``optim.unroll_s``) are converted to frames at the dataset's frame rate. With
-    ``resume``, continues from ``OUT/last.pt`` (a finished run returns at once;
-    :data:`RESUME_RULES` says what may change); without it, an ``out_dir`` that already
-    holds a run is an error. ``label``: the name the run is scored under (default
-    ``model``; e.g. ``cnn_frames``, a cnn given the lstm's labelled frames per update).
+    ``config``: a TOML path, a mapping, or None (defaults); ``overrides``: by dotted key,
+    as ``--set`` texts or as :func:`train.config.parse_sets` parsed them; time spans in
+    seconds (``model.window_s``, ``optim.unroll_s``) are converted to frames at the
+    dataset's frame rate. With ``resume``, continues from ``OUT/last.pt`` (a finished run
+    returns at once; :data:`RESUME_RULES` says what may change); without it, an
+    ``out_dir`` that already holds a run is an error. ``label``: the name the run is
+    scored under (default ``model``; e.g. ``cnn_frames``, a cnn given the lstm's labelled
+    frames per update).
     """
     if model not in MODELS:
         raise UserError(f"unknown model {model!r}: allowed models are {', '.join(MODELS)}")

@@ -60,3 +60,26 @@ def test_a_task_asked_for_later_is_run_for_a_scored_seed(synthetic_dataset, tmp_
     assert set(summary["tasks"]) == {"tracking", "detection"}
     assert (out / "seed0" / "detection" / "cnn" / "final.pt").is_file()
     assert (out / "seed0" / "eval" / "metrics_tracking.json").read_text() == kept
+
+
+def test_set_is_parsed_once_into_key_paths(monkeypatch, tmp_path, capsys):
+    """``--set`` texts are parsed once, into overrides keyed by their path, which the
+    training config applies as they are (the same config as the texts or dotted keys)."""
+    import train.compare as compare
+    from train.config import load_train_config, parse_sets
+
+    sets = parse_sets(["optim.lr=1e-4", "data.size=[32, 24]", "seed=3"])
+    assert sets == {("optim", "lr"): 1e-4, ("data", "size"): [32, 24], ("seed",): 3}
+    cfg = load_train_config(TINY, "tracking", sets)
+    assert (cfg.optim.lr, cfg.data.size, cfg.seed) == (1e-4, (32, 24), 3)
+    texts = ["optim.lr=1e-4", "data.size=[32, 24]", "seed=3"]
+    assert cfg == load_train_config(TINY, "tracking", texts)
+    assert cfg == load_train_config(TINY, "tracking", {"optim.lr": 1e-4, "data.size": [32, 24], "seed": 3})
+    assert load_train_config(TINY, "tracking", {**sets, "seed": 5}).seed == 5  # later keys win
+
+    given = []
+    monkeypatch.setattr(compare, "run_seeds", lambda *args, **kw: given.append(args[3]))
+    assert compare.main([str(tmp_path), str(tmp_path / "out"), "--set", "optim.lr=1e-4"]) == 0
+    assert given == [{("optim", "lr"): 1e-4}]  # what training gets is the parse itself
+    assert compare.main([str(tmp_path), str(tmp_path / "out"), "--set", "optim.lr"]) == 2
+    assert "pourgen: error: override 'optim.lr' must look like section.key=value" in capsys.readouterr().err
