@@ -20,8 +20,9 @@ initialisation read; the trained weights ride along for resuming). Checkpoints (
 ``optim.checkpoint_every`` iterations, ``final.pt`` at the end) carry the resolved
 config, the split, the phase and the iteration (and the lstm's carried state), as
 tensors and plain data that load without running code (:mod:`train.checkpoint`), and
-resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i); they
-carry the training wall time summed over every call (``wall_time_s``). With
+resume exactly: sample ``i`` of a phase is a pure function of (seed, rank, i); a resumed
+run may change only the keys :data:`RESUME_RULES` names. They carry the training wall
+time summed over every call (``wall_time_s``). With
 ``optim.snapshot_every``, the full phase also keeps its weights every that many
 iterations as ``OUT/snapshots/full_<step>.pt``, for the curve of test AP over training.
 The split (:func:`split_of`) is the one the config fixes by simulation
