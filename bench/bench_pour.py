@@ -1,4 +1,4 @@
-"""A pour's step on a real pour state: the tiled one-launch step against the dense step.
+"""A pour's step on a real pour state: the tiled step against the dense step, and with parcels.
 
 The state: ``cup-bowl-f90-fast`` (``--variant``) simulated to 2 s (``--at``), the pour
 under way (liquid in the cup, the stream, the bowl), at the quick and paper presets
@@ -7,7 +7,10 @@ restores it into a solver of its own process and steps on through ``--frames`` f
 a pour does (the pourer moved a few times a frame), after one frame of warm-up (kernel
 builds excluded). Dense (``tile = 0``: a sweep over every cell, a launch per pass, the
 step of main before active tiles) and tiled (``tile = 4`` and ``8``) run in the same
-rounds, each in turn in a process of its own, so a change in load hits all alike.
+rounds, each in turn in a process of its own, so a change in load hits all alike. The
+state is made without parcels; the tiled step with parcels (``--parcels``, room for that
+many) starts from it too, so its warm-up frame turns the stream in flight into parcels
+and the timed frames carry them (the cost of parcels on the same pour).
 
 Reported per preset: ms per step (wall clock) and CPU ms per step (all threads), medians
 over ``--rounds``; the tiled over dense ratios; kernel launches per step and the share of
@@ -16,7 +19,7 @@ profiled frame; the share of the grid in active tiles. Figures merge into
 bench/results.json.
 
 Usage: python bench/bench_pour.py [--presets quick|quick,paper] [--rounds 3] [--frames 2]
-       [--tiles 0,4,8]
+       [--tiles 0,4,8] [--parcels 65536]
 """
 
 import argparse
@@ -36,8 +39,9 @@ sys.path.insert(0, str(HERE))
 from results_io import record, results_path_from_args  # noqa: E402
 
 
-def _run(args, tile):
-    """The pour's scene in a solver with active tiles of edge ``tile`` (0 = dense)."""
+def _run(args, tile, parcels=0):
+    """The pour's scene in a solver with active tiles of edge ``tile`` (0 = dense) and
+    room for ``parcels`` parcels (0: none)."""
     from pourgen.config import SimConfig
     from pourgen.sim import pour as P
     from pourgen.sim.scene import build_scene
@@ -45,7 +49,8 @@ def _run(args, tile):
 
     preset = P.get_preset(args.preset)
     scene = build_scene(get_variant(args.variant), preset.dx_m)
-    return P._Run(scene, preset, SimConfig(preset=args.preset, arch="cpu"), tile=tile)
+    return P._Run(scene, preset, SimConfig(preset=args.preset, arch="cpu", parcel_capacity=parcels),
+                  tile=tile)
 
 
 def child_state(args) -> dict:
@@ -65,7 +70,7 @@ def child_time(args) -> dict:
     import numpy as np
     import taichi as ti
 
-    run = _run(args, args.tile)
+    run = _run(args, args.tile, args.parcels)
     with np.load(args.state) as z:
         frame = int(z["frame"])
         run.solver.load_state_dict({k: z[k] for k in z.files if k != "frame"})
@@ -98,15 +103,16 @@ def child_time(args) -> dict:
             launches += ncalls
             native += tottime
     psteps = s.steps - steps1
-    return {"ms_per_step": 1e3 * wall / steps, "cpu_ms_per_step": 1e3 * cpu / steps,
+    carried = float(s.parcel_mass() / s.total_mass())
+    return {"parcel_share": carried, "ms_per_step": 1e3 * wall / steps, "cpu_ms_per_step": 1e3 * cpu / steps,
             "launches_per_step": launches / psteps, "python_share": max(0.0, 1.0 - native / pwall),
             "active_share": active, "cells": int(np.prod(s.shape)), "steps": steps}
 
 
-def run_child(mode: str, args, preset: str, state: Path, tile: int = 0) -> dict:
+def run_child(mode: str, args, preset: str, state: Path, tile: int = 0, parcels: int = 0) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", mode, "--preset", preset,
            "--variant", args.variant, "--at", str(args.at), "--frames", str(args.frames),
-           "--state", str(state), "--tile", str(tile)]
+           "--state", str(state), "--tile", str(tile), "--parcels", str(parcels)]
     env = dict(os.environ, PYTHONPATH=str(HERE.parent))
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -122,6 +128,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=2, help="frames timed per measurement")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--tiles", default="0,4,8", help="tile edges; 0 (dense) is the baseline")
+    parser.add_argument("--parcels", type=int, default=65536,
+                        help="parcel room for the tiled step with parcels (tile 4; 0: not measured)")
     parser.add_argument("--child", choices=["state", "time"], default=None, help=argparse.SUPPRESS)
     parser.add_argument("--preset", default="quick", help=argparse.SUPPRESS)
     parser.add_argument("--state", type=Path, default=None, help=argparse.SUPPRESS)
@@ -131,6 +139,7 @@ def main() -> None:
         print(json.dumps(child_state(args) if args.child == "state" else child_time(args)))
         return
     tiles = sorted({0, *(int(t) for t in args.tiles.split(","))})
+    runs = [(t, 0) for t in tiles] + ([(4, args.parcels)] if args.parcels else [])
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in args.presets.split(","):
@@ -138,16 +147,17 @@ def main() -> None:
             made = run_child("state", args, preset, state)
             print(f"{preset}: state at {args.at} s, grid {made['shape']}, "
                   f"{made['steps_per_frame']} steps a frame", flush=True)
-            figs = {t: [] for t in tiles}
+            figs = {c: [] for c in runs}
             for r in range(args.rounds):
-                for t in tiles:
-                    figs[t].append(run_child("time", args, preset, state, t))
+                for c in runs:
+                    figs[c].append(run_child("time", args, preset, state, *c))
                 print(f"{preset} round {r + 1}/{args.rounds}: " + "; ".join(
-                    f"tile {t}: {figs[t][-1]['ms_per_step']:.2f} ms/step" for t in tiles)
+                    f"tile {t}{' parcels' if p else ''}: {figs[(t, p)][-1]['ms_per_step']:.2f} ms/step"
+                    for t, p in runs)
                     + f"; load {os.getloadavg()[0]:.1f}", flush=True)
 
-            def med(t, key, figs=figs):
-                return statistics.median(f[key] for f in figs[t])
+            def med(t, key, figs=figs, parcels=0):
+                return statistics.median(f[key] for f in figs[(t, parcels)])
 
             where = (f"{args.variant} at {args.at} s, {preset} preset, grid {made['shape']}, "
                      f"{args.frames} frames a measurement, median of {args.rounds} interleaved "
@@ -175,7 +185,16 @@ def main() -> None:
                       f"({dense:.2f} ms), CPU {cpu:.2f} x; launches/step "
                       f"{med(t, 'launches_per_step'):.2f} against {med(0, 'launches_per_step'):.2f}; "
                       f"Python share {med(t, 'python_share'):.0%} against {med(0, 'python_share'):.0%}; "
-                      f"active {med(t, 'active_share'):.1%} of {figs[t][0]['cells']} cells", flush=True)
+                      f"active {med(t, 'active_share'):.1%} of {figs[(t, 0)][0]['cells']} cells", flush=True)
+            if args.parcels:
+                with_p, without = med(4, "ms_per_step", parcels=args.parcels), med(4, "ms_per_step")
+                share = med(4, "parcel_share", parcels=args.parcels)
+                out[f"pour_{preset}_parcels_ms_per_step"] = (with_p, "ms", f"tiled step (tile 4) with parcels, {where}")
+                out[f"pour_{preset}_parcels_vs_tile4"] = (
+                    with_p / without, "ratio", f"tiled step (tile 4) without parcels ({without:.2f} ms), "
+                    f"same state and rounds, {share:.1%} of the liquid in parcels, {where}")
+                print(f"{preset}: with parcels {with_p:.2f} ms/step = {with_p / without:.2f} x without "
+                      f"({without:.2f} ms); {share:.1%} of the liquid in parcels", flush=True)
     record(results, out)
 
 

@@ -139,6 +139,13 @@ class SimConfig:
                           "(pourgen.liquids)", choices=_LIQUID_NAMES)
     surface_tension_n_m: float = setting(-1.0, doc="surface tension of the liquid, N/m (-1: the liquid's, "
                                          "water 0.072; 0 turns it off)", lo=-1.0, hi=1.0)
+    parcel_capacity: int = setting(0, doc="room for parcels: liquid the grid cannot move (drops cut off "
+                                   "from the rest, which otherwise hang where they were) flies on as parcels "
+                                   "carrying its mass (pourgen.sim.parcels); 0 keeps all liquid on the grid, "
+                                   "e.g. 65536", lo=0, hi=2**24)
+    parcel_stream: bool = setting(False, doc="with parcels, liquid in the open air (outside the containers, "
+                                  "off the walls and the table) leaves the grid as parcels too "
+                                  "(pourgen.sim.parcels, the stream rule; docs/pours.md has what it does)")
 
     def __post_init__(self) -> None:
         _check(self, "sim")

@@ -269,13 +269,62 @@ class SimulationRecord:
         return [{k: float(v) for k, v in row.items()} for row in rows]
 
 
+#: volumes.csv's column after the four regions: the part of flight_m3 that parcels carry
+PARCEL_COLUMN = "parcel_flight_m3"
+
+
 def write_volumes_csv(path: Path, rows: list[tuple[float, ...]]) -> None:
-    """Write ``volumes.csv`` rows ``(frame, t_s, pourer, target, flight, spilled)`` atomically."""
-    lines = [",".join(VOLUME_COLUMNS)]
+    """Write ``volumes.csv`` rows ``(frame, t_s, pourer, target, flight, spilled)``, or
+    with :data:`PARCEL_COLUMN` after them, atomically."""
+    extra = (PARCEL_COLUMN,) if rows and len(rows[0]) > len(VOLUME_COLUMNS) else ()
+    lines = [",".join(VOLUME_COLUMNS + extra)]
     for row in rows:
         frame, t_s, *vols = row
         lines.append(",".join([str(int(frame)), f"{t_s:.6f}"] + [f"{v:.9e}" for v in vols]))
     atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+#: a parcels/NNNNN.ply vertex: world position (m), velocity (m/s), mass (kg), id, the id
+#: of the parcel before it in its stream (-1: none), age (s)
+PARCEL_PROPERTIES = (("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("vx", "<f4"), ("vy", "<f4"),
+                     ("vz", "<f4"), ("mass", "<f4"), ("id", "<i4"), ("prev", "<i4"), ("age", "<f4"))
+_PLY_TYPES = {"<f4": "float", "<i4": "int"}
+
+
+def parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s) -> bytes:
+    """A binary little-endian PLY point cloud of parcels (:data:`PARCEL_PROPERTIES`)."""
+    import numpy as np
+
+    n = len(ids)
+    rec = np.zeros(n, dtype=list(PARCEL_PROPERTIES))
+    pos, vel = np.asarray(position_m).reshape(n, 3), np.asarray(velocity_m_s).reshape(n, 3)
+    for a, name in enumerate("xyz"):
+        rec[name] = pos[:, a]
+        rec["v" + name] = vel[:, a]
+    rec["mass"], rec["id"], rec["prev"], rec["age"] = mass_kg, ids, prev, age_s
+    header = ["ply", "format binary_little_endian 1.0", "comment pourgen parcels", f"element vertex {n}"]
+    header += [f"property {_PLY_TYPES[t]} {name}" for name, t in PARCEL_PROPERTIES]
+    return ("\n".join(header + ["end_header"]) + "\n").encode("ascii") + rec.tobytes()
+
+
+def read_parcels_ply(path: Path):
+    """A parcels PLY (as :func:`parcels_ply_bytes` writes) as a numpy record array."""
+    import numpy as np
+
+    data = Path(path).read_bytes()
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise RecordError(f"corrupt parcels file {path}: not a PLY file")
+    lines = data[:end].decode("ascii", "replace").splitlines()
+    count = [int(line.split()[2]) for line in lines if line.startswith("element vertex")]
+    props = [tuple(line.split()[1:3]) for line in lines if line.startswith("property")]
+    if not count or props != [(_PLY_TYPES[t], name) for name, t in PARCEL_PROPERTIES]:
+        raise RecordError(f"corrupt parcels file {path}: not the parcel properties {PARCEL_PROPERTIES}")
+    body = data[end + len(b"end_header\n"):]
+    dtype = np.dtype(list(PARCEL_PROPERTIES))
+    if len(body) != count[0] * dtype.itemsize:
+        raise RecordError(f"corrupt parcels file {path}: {len(body)} bytes for {count[0]} parcels")
+    return np.frombuffer(body, dtype=dtype)
 
 
 @dataclass(frozen=True)

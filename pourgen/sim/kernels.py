@@ -321,8 +321,10 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                          phi: ti.template(), rho_out: ti.template(), wall_u: ti.template(),
                          bad: ti.template(), step, tau0, les_c, g, les: ti.template(),
                          free_surface: ti.template(), periodic: ti.template(), curv: ti.template(),
-                         sigma, tension: ti.template()):
-    """One cell of :func:`stream_collide`."""
+                         sigma, tension: ti.template(), parcels: ti.template()):
+    """One cell of :func:`stream_collide`. With ``parcels`` (:mod:`pourgen.sim.parcels`)
+    an interface cell with no liquid neighbour that touches a wall stays interface (a
+    drop resting on the wall) instead of turning to gas."""
     fl = flag[i, j, k]
     if fl & (L.FLUID | L.INTERFACE):
         fo = load19(fsrc, i, j, k)  # own post-collision values of the last step
@@ -333,6 +335,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
         has_liquid = False
         dm = 0.0
         is_interface = (fl & L.INTERFACE) != 0
+        touches_solid = False
         if fl == L.FLUID and bulk[i, j, k] != 0:
             # inside the liquid (all 18 neighbours were fluid at the last step,
             # and any that stopped being fluid since is interface, whose link
@@ -364,6 +367,7 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                 if fs != L.FLUID:
                     all_fluid = False
                 if fs & L.SOLID:
+                    touches_solid = True
                     # bounce-back from a wall moving with wall_u (Ladd 1994):
                     # f_q = f_opp + 2 w_q rho_w (c_q . u_w) / c_s^2
                     uw = wall_u[a, b, c]
@@ -428,8 +432,13 @@ def _stream_collide_cell(i, j, k, n, fsrc: ti.template(), fdst: ti.template(), f
                         not has_liquid):
                     # emptied, lonely, or a stranded droplet (no liquid neighbour:
                     # it could never move); its mass stays in the gas cell, counted,
-                    # until liquid passes by and takes it in
-                    flag[i, j, k] = ti.u8(L.IG)
+                    # until liquid passes by and takes it in (or, with parcels, flies
+                    # on as a parcel)
+                    held = False
+                    if ti.static(parcels):
+                        held = touches_solid and not has_liquid and m >= -KAPPA * rho
+                    if not held:
+                        flag[i, j, k] = ti.u8(L.IG)
 
 
 @ti.kernel
@@ -452,13 +461,13 @@ def stream_collide(fsrc: F19, fdst: F19, flag: U8, bulk: U8, mass: F32, massex: 
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
             _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi, rho_out,
                                  wall_u, bad, step, tau0, les_c, g, les, free_surface, periodic,
-                                 curv, sigma, tension)
+                                 curv, sigma, tension, False)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
                 _stream_collide_cell(i, j, k, n, fsrc, fdst, flag, bulk, mass, massex, phi,
                                      rho_out, wall_u, bad, step, tau0, les_c, g, les,
-                                     free_surface, periodic, curv, sigma, tension)
+                                     free_surface, periodic, curv, sigma, tension, False)
 
 
 @ti.kernel
@@ -500,7 +509,7 @@ def _surface_1_cell(i, j, k, n, flag: ti.template(), periodic: ti.template()):
             fn = flag[a, b, c]
             if fn == L.GAS:
                 flag[a, b, c] = ti.u8(L.GI)
-            elif fn == L.IG:
+            elif fn == L.IG:  # (never IP: a cell is emitted only with no IF neighbour)
                 flag[a, b, c] = ti.u8(L.INTERFACE)
 
 
@@ -539,7 +548,7 @@ def _surface_2_cell(i, j, k, n, f: ti.template(), flag: ti.template(), rho: ti.t
         _, u_n = neighbour_mean(0.0, us, cnt)  # the density is the atmosphere's, not theirs
         store19(f, i, j, k, feq(1.0, u_n))
         rho[i, j, k] = 1.0
-    elif fl == L.IG:
+    elif fl == L.IG or fl == L.IP:
         for q in ti.static(range(1, 19)):
             a, b, c = nb(i, j, k, _C[q][0], _C[q][1], _C[q][2], n, periodic)
             if flag[a, b, c] == L.FLUID:
@@ -579,8 +588,12 @@ def final_liquid(fl):
 
 @ti.func
 def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex: ti.template(),
-                    phi: ti.template(), rho: ti.template(), periodic: ti.template()):
-    """One cell of :func:`surface_3`."""
+                    phi: ti.template(), rho: ti.template(), periodic: ti.template(),
+                    emit: ti.template()):
+    """One cell of :func:`surface_3`. ``emit``: None, or ``emit(i, j, k, fl, m)`` that
+    takes the mass ``m`` of a cell turning to gas (flag ``fl`` before) into a parcel and
+    returns 1, or 0 when it cannot (:mod:`pourgen.sim.parcels`): it is asked for the
+    cells marked IP and for those whose mass no liquid neighbour can take."""
     fl = flag[i, j, k]
     m = 0.0
     settled = True  # nothing to convert or hand out: only a stale excess share to clear
@@ -619,6 +632,10 @@ def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex
             ex = m
             m = 0.0
             flag[i, j, k] = ti.u8(L.GAS)
+            if ti.static(emit):
+                if fl == L.IP and ex > 0.0:
+                    if emit(i, j, k, fl, ex) != 0:
+                        ex = 0.0
         share = 0.0
         if ex != 0.0:
             cnt = 0
@@ -629,7 +646,11 @@ def _surface_3_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), massex
             if cnt > 0:
                 share = ex / cnt
             else:
-                m += ex  # nobody to take it: it stays here
+                taken = 0
+                if ti.static(emit):  # (a deficit too: it is made good where the parcel lands)
+                    taken = emit(i, j, k, fl, ex)
+                if taken == 0:
+                    m += ex  # nobody to take it: it stays here
         massex[i, j, k] = share
         mass[i, j, k] = m
         phi[i, j, k] = ph
@@ -647,11 +668,11 @@ def surface_3(flag: U8, mass: F32, massex: F32, phi: F32, rho: F32, periodic: ti
     n = interior(flag)
     if ti.static(loop3d):
         for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
-            _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic)
+            _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic, None)
     else:
         for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
             for k in range(1, n[2] + 1):
-                _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic)
+                _surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic, None)
 
 
 @ti.kernel

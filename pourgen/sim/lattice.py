@@ -31,9 +31,11 @@ SOLID = 8
 TO_FLUID = 16  # interface -> fluid
 TO_GAS = 32  # interface -> gas
 TO_INTERFACE = 64  # gas -> interface
+TO_PARCEL = 128  # with TO_GAS: its mass leaves the grid as a parcel (pourgen.sim.parcels)
 IF = INTERFACE | TO_FLUID
 IG = INTERFACE | TO_GAS
 GI = GAS | TO_INTERFACE
+IP = IG | TO_PARCEL
 
 # Public cell-type codes returned by FreeSurfaceLBM.cell_types()
 CELL_GAS = 0

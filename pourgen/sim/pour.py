@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
@@ -40,8 +41,10 @@ from pourgen.geometry.cavity import solid_voxels
 from pourgen.geometry.collision import grown_mesh
 from pourgen.liquids import DEFAULT_LIQUID, Liquid, get_liquid
 from pourgen.records import (
+    atomic_write_bytes,
     frame_name,
     is_complete,
+    parcels_ply_bytes,
     prepare_record_dir,
     write_json,
     write_meta,
@@ -50,6 +53,7 @@ from pourgen.records import (
 from pourgen.sim import checkpoint
 from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
+from pourgen.sim.parcel_mesh import parcel_mesh
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
 from pourgen.sim.surface import liquid_surface, write_ply
 from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint, tau_in_range
@@ -57,6 +61,8 @@ from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
 #: the cup's inside is 64 mm across: presets are named by how many cells span it
+#: the spill layer's cylinder for the parcels' stream rule: wider than any scene
+TABLE_RADIUS_M = 100.0
 CUP_INNER_DIAMETER_M = 0.064
 POSE_UPDATE_CELLS = 0.25
 #: config keys that do not change a record's bytes (the backend: "auto" and "cpu" may
@@ -188,11 +194,20 @@ class _Run:
         self.updates = pose_updates_per_frame(scene, scene.dx_m, fps)
         dx, lo = scene.dx_m, scene.domain_lo_m
         s = FreeSurfaceLBM(units=self.units, origin_m=lo, arch=config.arch, smagorinsky=preset.smagorinsky,
-                           tile=tile)
+                           tile=tile, parcels=config.parcel_capacity)
         pourer_solid = collision_mesh(scene.pourer, preset)
         self.target_solid = collision_mesh(scene.target, preset)
         s.add_static_obstacle(self.target_solid, scene.target_pose)
         s.add_moving_obstacle("pourer", pourer_solid, scene.pourer_pose(0.0))
+        # liquid inside a cavity, or spilled on the table, stays on the grid however thin
+        # (parcels.py, the stream rule); the table's layer as a wide flat cylinder
+        # (without containers there is no open air: only stranded mass makes parcels)
+        if config.parcel_stream:
+            for c, at in ((scene.pourer, dict(obstacle="pourer")),
+                          (scene.target, dict(pose_4x4=scene.target_pose))):
+                cav = c.cavity
+                s.add_container(cav.max_radius_m, cav.floor_z_m, cav.rim_z_m, **at)
+            s.add_container(TABLE_RADIUS_M, -TABLE_RADIUS_M, SPILL_LAYER_CELLS * dx)
         # the upright pourer's walls at the cell centres, to fill only free cavity cells (the
         # solver's own voxelisation may take a few more wall cells; it drops liquid there)
         upright = pourer_solid.copy()
@@ -221,12 +236,20 @@ class _Run:
                                 pivot_m=np.array(motion.pivot_m))
             s.step(b - a)
 
-    def volumes(self, frame: int) -> tuple[float, float, float, float]:
-        """(pourer, target, flight, spilled) m^3 now, the pourer at its frame pose: sums of
-        one read of the solver's mass field (float64, as the solver's own volume sums)."""
-        mass = self.solver.mass_field()
+    def volumes(self, frame: int, parcels: dict) -> tuple[float, ...]:
+        """(pourer, target, flight, spilled, parcels) m^3 now, the pourer at its frame pose:
+        sums of one read of the solver's mass field (float64, as the solver's own volume
+        sums), with each parcel (``parcels``, :meth:`FreeSurfaceLBM.parcels`) counted in
+        the region of the cell it is in; the last, the part of the flight volume the
+        parcels carry."""
+        mass = self.solver.mass_field().astype(np.float64)
+        cells = np.floor((parcels["position_m"] - self.scene.domain_lo_m) / self.scene.dx_m).astype(np.int64)
+        cells = tuple(np.clip(cells, 0, np.array(mass.shape) - 1).T)
+        lattice = parcels["volume_m3"] / self.scene.dx_m**3
+        np.add.at(mass, cells, lattice)
         pose = self.scene.pourer_pose(frame / self.fps)
         pourer_mask = self.scene.cavity_mask(self.scene.pourer, pose, self.centres)
+        flying = ~(pourer_mask | self.target_mask | self.spill_mask)[cells]
 
         def volume(mask=None) -> float:
             return self.units.to_si_volume(float(np.sum(mass if mask is None else mass[mask], dtype=np.float64)))
@@ -235,7 +258,8 @@ class _Run:
         pourer = volume(pourer_mask)
         target = volume(self.target_mask & ~pourer_mask)
         spilled = volume(self.spill_mask & ~pourer_mask)
-        return pourer, target, total - pourer - target - spilled, spilled
+        carried = self.units.to_si_volume(float(np.sum(lattice[flying], dtype=np.float64)))
+        return pourer, target, total - pourer - target - spilled, spilled, carried
 
     def coherence(self, record_dir: Path, frames: int) -> list:
         """The airborne liquid's pieces in each frame written (:mod:`pourgen.sim.coherence`)."""
@@ -246,13 +270,24 @@ class _Run:
         paths = [record_dir / "liquid" / frame_name(k, "ply") for k in range(frames)]
         return liquid_coherence(paths, bodies, SPILL_LAYER_CELLS * sc.dx_m)
 
-    def surface(self):
+    def surface(self, parcels: dict):
+        """The liquid's surface now: the grid's, and the parcels' drops and streams."""
         from pourgen.sim.lattice import CELL_SOLID
 
-        s = self.solver
-        return liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
+        s, liq = self.solver, self.liquid
+        grid = liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
                               solid=s.cell_types() == CELL_SOLID,
                               upsample=self.preset.surface_upsample)
+        if not len(parcels["id"]):
+            return grid
+        drops = parcel_mesh(parcels, liq.density_kg_m3, liq.surface_tension_n_m, liq.viscosity_m2_s)
+        return trimesh.util.concatenate([m for m in (grid, drops) if len(m.faces)])
+
+    def write_parcels(self, parcels: dict, path: Path) -> None:
+        """parcels/NNNNN.ply: the parcels in flight (records.PARCEL_PROPERTIES)."""
+        mass = parcels["volume_m3"] * self.liquid.density_kg_m3
+        atomic_write_bytes(path, parcels_ply_bytes(parcels["position_m"], parcels["velocity_m_s"], mass,
+                                                   parcels["id"], parcels["prev"], parcels["age_s"]))
 
 
 @dataclass(frozen=True)
@@ -353,6 +388,8 @@ def _start_or_resume(run: _Run, record_dir: Path, fingerprint: str) -> checkpoin
         prepare_record_dir(record_dir)
         state = checkpoint.Progress(v0_m3=run.solver.liquid_volume_m3())
     (record_dir / "liquid").mkdir(parents=True, exist_ok=True)
+    if run.solver.parcel_capacity:
+        (record_dir / "parcels").mkdir(exist_ok=True)
     return state
 
 
@@ -371,8 +408,11 @@ def _simulate_frames(run: _Run, record_dir: Path, pour: _Pour, state: checkpoint
                     run.advance_frame(frame)
                 except SimulationBlowUp as exc:
                     raise SimulationBlowUp(f"{pour.sim_id}, frame {frame}: {exc}") from exc
-            write_ply(run.surface(), record_dir / "liquid" / frame_name(frame, "ply"))
-            state.rows.append((frame, frame / fps, *run.volumes(frame)))
+            parcels = run.solver.parcels()
+            if run.solver.parcel_capacity:
+                run.write_parcels(parcels, record_dir / "parcels" / frame_name(frame, "ply"))
+            write_ply(run.surface(parcels), record_dir / "liquid" / frame_name(frame, "ply"))
+            state.rows.append((frame, frame / fps, *run.volumes(frame, parcels)))
             state.frame = frame
             if checkpoint_every and frame % checkpoint_every == 0 and 0 < frame < frames - 1:
                 saved = checkpoint.Progress(state.frame, state.rows, state.v0_m3,
@@ -424,11 +464,26 @@ def _write_record(record_dir: Path, run: _Run, pour: _Pour, state: checkpoint.Pr
         "spill_layer_m": SPILL_LAYER_CELLS * scene.dx_m,
         "wall_margin_m": spec.wall_margin_cells * scene.dx_m,
         "coherence": coherence_summary(run.coherence(record_dir, frames), flight_share),
+        "parcels": _parcel_summary(state.rows, flight_share, run.solver.parcel_capacity),
         "containers": ["pourer", "target"],
         "arch": run.solver.arch,
         "seed": seed,
         "wall_time_s": state.wall_time_s,
     })
+
+
+def _parcel_summary(rows: list, flight_share: np.ndarray, capacity: int) -> dict[str, Any]:
+    """The parcels' share of the liquid in flight: median and largest over the frames
+    with at least coherence.FLIGHT_SHARE of the liquid in flight (None without such
+    frames or without parcels)."""
+    from pourgen.sim.coherence import FLIGHT_SHARE
+
+    out: dict[str, Any] = {"capacity": capacity, "median_flight_share": None, "max_flight_share": None}
+    judged = [r for r, f in zip(rows, flight_share) if f >= FLIGHT_SHARE and len(r) > 6 and r[4] > 0]
+    if capacity and judged:
+        shares = np.array([r[6] / r[4] for r in judged])
+        out.update(median_flight_share=float(np.median(shares)), max_flight_share=float(shares.max()))
+    return out
 
 
 def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) -> None:
@@ -442,8 +497,9 @@ def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) 
              "variant.pourer_source": pour.pourer_source, "variant.target_source": pour.target_source}
     if "config" in meta:
         asked.update({f"config.{k}": v for k, v in _physics(config).items()})
-        # records from before liquids were named: water, its surface tension written out
-        earlier = {"liquid": DEFAULT_LIQUID, **meta["config"]}
+        # records from before liquids were named (water, its surface tension written out)
+        # and before parcels (none)
+        earlier = {"liquid": DEFAULT_LIQUID, "parcel_capacity": 0, **meta["config"]}
         if earlier.get("surface_tension_n_m") == get_liquid(earlier["liquid"]).surface_tension_n_m:
             earlier["surface_tension_n_m"] = -1.0
         meta = {**meta, "config": earlier}

@@ -61,6 +61,7 @@ except ImportError as exc:  # pragma: no cover - depends on the install
 
 from pourgen.sim import curvature as C  # noqa: E402  (after the taichi check)
 from pourgen.sim import kernels as K  # noqa: E402
+from pourgen.sim import parcels as P  # noqa: E402
 from pourgen.sim import step as S  # noqa: E402
 from pourgen.sim import taichi_frontend  # noqa: E402
 from pourgen.sim import tiles as T  # noqa: E402
@@ -174,12 +175,15 @@ class FreeSurfaceLBM:
             build), the same to float32 rounding with it on (the compiler orders the mass
             exchange's sums differently in the two loops). None takes
             :data:`pourgen.sim.tiles.DEFAULT_TILE`.
+        parcels: room for this many parcels (:mod:`pourgen.sim.parcels`: liquid the grid
+            cannot hold flies on as parcels that carry its mass); 0 keeps every drop on
+            the grid. Needs the tiled step.
     """
 
     def __init__(self, units: Units, origin_m=(0.0, 0.0, 0.0), arch: str = "auto",
                  smagorinsky: float = 0.1, free_surface: bool = True,
                  periodic: tuple = (False, False, False), loop3d: bool | None = None,
-                 soa: bool | None = None, tile: int | None = None):
+                 soa: bool | None = None, tile: int | None = None, parcels: int = 0):
         if not smagorinsky >= 0:
             raise UserError(f"smagorinsky constant must be >= 0, got {smagorinsky}")
         if len(periodic) != 3:
@@ -191,6 +195,12 @@ class FreeSurfaceLBM:
         if tile < 0:
             raise UserError(f"tile edge must be >= 0 cells (0 = dense), got {tile}")
         self.tile = tile if free_surface else 0
+        parcels = int(parcels)
+        if parcels < 0:
+            raise UserError(f"parcel capacity must be >= 0 (0 = no parcels), got {parcels}")
+        if parcels and not self.tile:
+            raise UserError("parcels need the free-surface step over active tiles (tile > 0)")
+        self.parcel_capacity = parcels
         self.units = units
         self.origin_m = np.asarray(origin_m, dtype=np.float64).reshape(3)
         self.smagorinsky = float(smagorinsky)
@@ -203,7 +213,7 @@ class FreeSurfaceLBM:
         # surface tension (lattice) acts only at a free surface
         self._sigma = float(units.surface_tension_lattice) if self.free_surface else 0.0
         nx, ny, nz = self.shape
-        fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa, self.tile)
+        fields = _acquire_fields((nx + 2, ny + 2, nz + 2), self.soa, self.tile, parcels)
         weakref.finalize(self, _release_fields, fields)
         self._fields = fields
         self._f = fields.f
@@ -220,6 +230,7 @@ class FreeSurfaceLBM:
         self._fill_init = np.zeros(self.shape, dtype=np.float32)
         self._static_solid = np.zeros(self.shape, dtype=bool)
         self._moving: dict = {}
+        self._containers: list = []  # (obstacle name or None, pose, radius_m, z_lo_m, z_hi_m)
 
     # ------------------------------------------------------------------ scene building
     @property
@@ -297,6 +308,35 @@ class FreeSurfaceLBM:
         occ.from_numpy(grid.occupancy.astype(np.uint8))
         self._moving[name] = _Moving(grid=grid, occ=occ, code=code, pose=pose, pose_step=0)
 
+    def add_container(self, radius_m: float, z_lo_m: float, z_hi_m: float, obstacle: str | None = None,
+                      pose_4x4=None) -> None:
+        """A container's cavity as a cylinder about its body z axis (radius, floor and rim
+        heights in its body frame, metres): with parcels, liquid inside it stays on the
+        grid however thin (:mod:`pourgen.sim.parcels`, the stream rule). ``obstacle``
+        names the moving obstacle it rides on (its pose follows); else it stands at
+        ``pose_4x4`` (body -> world; default identity)."""
+        if obstacle is not None and obstacle not in self._moving:
+            raise UserError(f"no moving obstacle named {obstacle!r} to carry a container")
+        if len(self._containers) >= P.MAX_CONTAINERS:
+            raise UserError(f"at most {P.MAX_CONTAINERS} containers")
+        if not (radius_m > 0 and z_hi_m > z_lo_m):
+            raise UserError(f"a container needs radius > 0 and rim above floor, got {radius_m}, "
+                            f"{z_lo_m} .. {z_hi_m}")
+        pose = np.eye(4) if pose_4x4 is None else np.asarray(pose_4x4, dtype=np.float64)
+        self._containers.append((obstacle, pose, float(radius_m), float(z_lo_m), float(z_hi_m)))
+        if self._started:
+            self._place_containers()
+
+    def _place_containers(self) -> None:
+        """The containers' cylinders at their obstacles' poses into the parcel fields."""
+        ps = self._fields.parcels
+        if ps is None:
+            return
+        for c, (name, pose, r, z0, z1) in enumerate(self._containers):
+            at = self._moving[name].pose if name is not None else pose
+            P.set_container(ps.containers, c, P.container_words(at, self.origin_m, self.units.dx_m,
+                                                                r, z0, z1))
+
     # ------------------------------------------------------------------ initial state
     def _start(self) -> None:
         """Turn the scene description into the initial fields (once)."""
@@ -339,8 +379,19 @@ class FreeSurfaceLBM:
         for f in self._f:
             K.init_equilibrium(f, self._rho)
         self._cur = 0
+        self._reset_parcels()
         self._retile()
         self._mass0 = self.total_mass()
+
+    def _reset_parcels(self) -> None:
+        """No parcels, no births; the containers placed (the fields may be reused)."""
+        ps = self._fields.parcels
+        if ps is None:
+            return
+        ps.counts.fill(0)
+        ps.last.fill(-1)
+        ps.containers.fill(0.0)
+        self._place_containers()
 
     def _pad(self, a: np.ndarray, value, dtype) -> np.ndarray:
         nx, ny, nz = self.shape
@@ -382,12 +433,13 @@ class FreeSurfaceLBM:
 
     def _tiled_step(self):
         """The tiled step's kernels from the current buffer (built once per field set)."""
-        key = (self._cur, self.periodic, self._les_c > 0.0, self._sigma > 0.0, self.loop3d)
+        key = (self._cur, self.periodic, self._les_c > 0.0, self._sigma > 0.0, self.loop3d,
+               self.parcel_capacity > 0)
         kernels = self._fields.step_kernels
         if key not in kernels:
             kernels[key] = S.build_free_surface_step(
                 self._fields, self._f[self._cur], self._f[1 - self._cur], periodic=self.periodic,
-                les=key[2], tension=key[3], loop3d=self.loop3d)
+                les=key[2], tension=key[3], loop3d=self.loop3d, parcels=key[5])
         return kernels[key]
 
     # ------------------------------------------------------------------ stepping
@@ -441,6 +493,14 @@ class FreeSurfaceLBM:
                 self._check_blow_up()
                 self._check_mass()
         self._check_blow_up()
+        self._check_parcel_room()
+
+    def _check_parcel_room(self) -> None:
+        ps = self._fields.parcels
+        if ps is not None and int(ps.counts[P.ParcelSet.REFUSED]) > 0:
+            raise UserError(
+                f"parcel store full ({ps.capacity} parcels) at step {self.steps} (t = "
+                f"{self.time_s:.4g} s): raise sim.parcel_capacity")
 
     def _check_blow_up(self) -> None:
         bad = int(self._bad[0])
@@ -512,6 +572,8 @@ class FreeSurfaceLBM:
         K.share_held(mv.code, self._flag, self._obst, self._mass, self._massex, per)
         mv.pose = pose
         mv.pose_step = self.steps
+        if any(c[0] == name for c in self._containers):
+            self._place_containers()
         self._retile()
 
     def obstacle_mask(self, name: str) -> np.ndarray:
@@ -545,8 +607,40 @@ class FreeSurfaceLBM:
         return out
 
     def total_mass(self) -> float:
-        """Total liquid mass in lattice units, summed in float64."""
-        return float(np.sum(self.mass_field(), dtype=np.float64))
+        """Total liquid mass in lattice units (the grid's and the parcels'), in float64."""
+        return float(np.sum(self.mass_field(), dtype=np.float64)) + self.parcel_mass()
+
+    def _parcel_arrays(self) -> dict:
+        """The parcels in use as numpy arrays (lattice units; empty without parcels)."""
+        ps = self._fields.parcels
+        n = 0 if ps is None else int(ps.counts[P.ParcelSet.IN_USE])
+        if n == 0:
+            return {"pos": np.zeros((0, 3), np.float32), "vel": np.zeros((0, 3), np.float32),
+                    "mass": np.zeros(0, np.float32), "pid": np.zeros(0, np.int32),
+                    "prev": np.zeros(0, np.int32), "born": np.zeros(0, np.int32)}
+        return {k: getattr(ps, k).to_numpy()[:n] for k in ("pos", "vel", "mass", "pid", "prev", "born")}
+
+    def parcel_mass(self) -> float:
+        """Mass the parcels carry, lattice units, summed in float64."""
+        self._start()
+        return float(np.sum(self._parcel_arrays()["mass"], dtype=np.float64))
+
+    def parcels(self) -> dict:
+        """The parcels in flight, in SI: ``position_m`` (N, 3) world, ``velocity_m_s`` (N, 3),
+        ``volume_m3`` (N,) at atmospheric density (mass * dx^3, as
+        :meth:`liquid_volume_m3`), ``id`` and ``prev`` (N,) int (the parcel before it in
+        its stream, -1 none), ``age_s`` (N,) since its birth; in slot order."""
+        self._start()
+        a = self._parcel_arrays()
+        dx, dt = self.units.dx_m, self.units.dt_s
+        return {
+            "position_m": self.origin_m + (a["pos"].astype(np.float64) - 1.0) * dx,
+            "velocity_m_s": a["vel"].astype(np.float64) * (dx / dt),
+            "volume_m3": a["mass"].astype(np.float64) * dx**3,
+            "id": a["pid"].astype(np.int64),
+            "prev": a["prev"].astype(np.int64),
+            "age_s": (self.steps - a["born"].astype(np.int64)) * dt,
+        }
 
     def liquid_volume_m3(self) -> float:
         """Liquid volume at the reference (atmospheric) density: mass * dx^3.
@@ -614,6 +708,12 @@ class FreeSurfaceLBM:
         for name, mv in self._moving.items():
             d[f"pose/{name}"] = mv.pose.copy()
             d[f"pose_step/{name}"] = np.array(mv.pose_step, dtype=np.int64)
+        ps = self._fields.parcels
+        if ps is not None:
+            for k, v in self._parcel_arrays().items():
+                d[f"parcels/{k}"] = v
+            d["parcels/counts"] = ps.counts.to_numpy()
+            d["parcels/last"] = ps.last.to_numpy()
         return d
 
     def _distributions(self) -> np.ndarray:
@@ -655,7 +755,27 @@ class FreeSurfaceLBM:
         for name, mv in self._moving.items():
             mv.pose = np.asarray(d[f"pose/{name}"], dtype=np.float64)
             mv.pose_step = int(d[f"pose_step/{name}"])
+        self._load_parcels(d)
         self._retile()
+
+    def _load_parcels(self, d: dict) -> None:
+        ps = self._fields.parcels
+        self._reset_parcels()
+        if ps is None or "parcels/counts" not in d:  # (a state without parcels: none in flight)
+            return
+        counts = np.asarray(d["parcels/counts"], dtype=np.int32)
+        n = int(counts[P.ParcelSet.IN_USE])
+        if n > ps.capacity:
+            raise UserError(f"checkpoint holds {n} parcels, more than the store's {ps.capacity}: "
+                            "raise sim.parcel_capacity")
+        for k in ("pos", "vel", "mass", "pid", "prev", "born"):
+            field = getattr(ps, k)
+            full = field.to_numpy()
+            full[:n] = np.asarray(d[f"parcels/{k}"])
+            field.from_numpy(full)
+        ps.dest.fill(-1)
+        ps.counts.from_numpy(counts)
+        ps.last.from_numpy(np.asarray(d["parcels/last"], dtype=np.int32))
 
 
 @dataclass
@@ -679,6 +799,7 @@ class _Fields:
     curv: object  # (X, Y, Z) float32 interface curvature, 1/cell
     scratch: object  # curvature.Scratch: the curvature passes' cell lists and stamps
     tiles: object  # tiles.TileSet, or None for a dense solver
+    parcels: object  # parcels.ParcelSet, or None without parcels
     iparams: object  # (1,) int32: the tiled step's step number
     fparams: object  # (4,) float32: its tau0, les_c, g, sigma
     step_kernels: dict  # the tiled step kernels bound to these fields, by settings
@@ -691,8 +812,8 @@ class _Fields:
 _FIELD_POOL: dict = {}
 
 
-def _acquire_fields(shape: tuple, soa: bool, tile: int) -> _Fields:
-    key = (shape, soa, tile)
+def _acquire_fields(shape: tuple, soa: bool, tile: int, parcels: int = 0) -> _Fields:
+    key = (shape, soa, tile, parcels)
     free = _FIELD_POOL.setdefault(key, [])
     if free:
         return free.pop()
@@ -719,12 +840,13 @@ def _acquire_fields(shape: tuple, soa: bool, tile: int) -> _Fields:
     fb.dense(ti.ijk, shape).place(curv)
     scratch = C.Scratch(fb, shape)
     tiles = T.TileSet(fb, shape, tile) if tile else None
+    parcel_set = P.ParcelSet(fb, shape, parcels) if parcels else None
     iparams, fparams = ti.field(ti.i32), ti.field(ti.f32)
     fb.dense(ti.i, 1).place(iparams)
     fb.dense(ti.i, 4).place(fparams)
     fb.finalize()
     return _Fields(key, tuple(bufs), flag, obst, transit, bulk, mass, massex, phi, rho, wall_u,
-                   bad, normal, curv, scratch, tiles, iparams, fparams, {})
+                   bad, normal, curv, scratch, tiles, parcel_set, iparams, fparams, {})
 
 
 def _release_fields(fields: _Fields) -> None:

@@ -15,18 +15,22 @@ import taichi as ti
 from pourgen.sim import curvature as C
 from pourgen.sim import kernels as K
 from pourgen.sim import lattice as L
+from pourgen.sim import parcels as P
 from pourgen.sim import tiles as T
 
 
 def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, tension: bool,
-                            loop3d: bool):
+                            loop3d: bool, parcels: bool = False):
     """The kernels of one free-surface step over the active tiles of ``fields`` (a solver's
     field set, with ``tiles``), from the distributions ``fsrc`` into ``fdst``, as
     :meth:`FreeSurfaceLBM.step` does densely; the last leaves the next step's active tiles
     listed. Returns ``step(step_no, sid, tau0, les_c, g, sigma)`` that launches them: the
     curvature passes (with ``tension``; ``sid`` their stamp,
     :meth:`curvature.Scratch.stamp_id`), the stream-collide, and the three surface passes
-    with the tile list's rebuild; the scalars as :func:`kernels.stream_collide`.
+    with the tile list's rebuild; the scalars as :func:`kernels.stream_collide`. With
+    ``parcels`` (``fields.parcels`` a :class:`parcels.ParcelSet`) the last kernel also
+    marks the stream cells, stages the births in the third surface pass, and admits, flies
+    and lands the parcels (:mod:`pourgen.sim.parcels`) before the rebuild.
 
     Three kernels, not one: taichi's IR optimisation of a kernel grows faster than its
     size, and the whole step in one kernel took minutes to build."""
@@ -35,13 +39,14 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     ts = fields.tiles
     mark, tiles, count, size = ts.mark, ts.tiles, ts.count, ts.size
     iprm, fprm = fields.iparams, fields.fparams
+    ps = fields.parcels
     periodic = tuple(bool(p) for p in periodic)
 
     @ti.func
     def stream_collide(i, j, k):
         K._stream_collide_cell(i, j, k, K.interior(flag), fsrc, fdst, flag, bulk, mass, massex, phi,
                                rho, wall_u, bad, iprm[0], fprm[0], fprm[1], fprm[2], les, True,
-                               periodic, curv, fprm[3], tension)
+                               periodic, curv, fprm[3], tension, parcels)
 
     @ti.func
     def surface_1(i, j, k):
@@ -52,11 +57,21 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
         K._surface_2_cell(i, j, k, K.interior(flag), fdst, flag, rho, fprm[2], periodic)
 
     @ti.func
+    def emit(i, j, k, fl, m):
+        return P.stage_birth(ps, i, j, k, fl, m, fdst, fprm[2])
+
+    births = emit if parcels else None
+
+    @ti.func
     def surface_3(i, j, k):
         n = K.interior(flag)
-        K._surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic)
+        K._surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic, births)
         if T.occupied(flag[i, j, k], mass[i, j, k]):
             T.mark_around(i, j, k, n, mark, size, periodic)
+
+    @ti.func
+    def mark_stream(i, j, k):
+        P.mark_stream_cell(i, j, k, K.interior(flag), flag, mass, phi, fdst, fprm[2], ps, periodic)
 
     # the curvature passes read no distributions: one kernel serves both buffers
     key = ("curvature", periodic, loop3d)
@@ -76,9 +91,15 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     @ti.kernel
     def convert():
         n = K.interior(flag)
+        if ti.static(parcels):
+            T.each_active_cell(mark_stream, n, mark, tiles, count, size, loop3d)
         T.each_active_cell(surface_1, n, mark, tiles, count, size, loop3d)
         T.each_active_cell(surface_2, n, mark, tiles, count, size, loop3d)
         T.each_active_cell(surface_3, n, mark, tiles, count, size, loop3d)
+        if ti.static(parcels):
+            P.admit_births(ps, iprm[0], mass, mark, size, periodic)
+            P.fly(ps, flag, fprm[2], periodic)
+            P.deposit(ps, fdst, flag, bulk, mass, massex, phi, rho, mark, size, periodic)
         T.rebuild_list(mark, tiles, count)
 
     def step(step_no: int, sid: int, tau0: float, les_c: float, g: float, sigma: float) -> None:

@@ -11,7 +11,7 @@ import trimesh
 
 from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
-from pourgen.records import SimulationRecord
+from pourgen.records import SimulationRecord, read_parcels_ply
 from pourgen.sim import pour
 from pourgen.sim.checkpoint import CHECKPOINT_DIR, CHECKPOINT_NAME
 from pourgen.sim.pour import Preset, simulate_variant
@@ -113,31 +113,38 @@ def test_complete_record_with_other_settings_is_refused_and_kept(tmp_path):
     assert {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()} == before
 
 
-def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
-    kwargs = dict(duration_s=0.5, checkpoint_every=5)
+# (the tiny grid's pour sheds its first parcels at 2.6 s: the parcel run's checkpoint at
+# frame 80 holds parcels in flight)
+@pytest.mark.parametrize("parcels,frames,every,crash", [
+    ({}, 15, 5, 12),
+    ({"parcel_capacity": 4096, "parcel_stream": True}, 90, 40, 86),
+], ids=["grid", "parcels"])
+def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch, parcels, frames, every, crash):
+    kwargs = dict(duration_s=frames / 30, checkpoint_every=every, **parcels)
     whole = sim("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
 
     advance = pour._Run.advance_frame
 
-    def crash_at_12(self, frame):
-        if frame == 12:
+    def crash_at(self, frame):
+        if frame == crash:
             raise KeyboardInterrupt("simulated interruption")
         advance(self, frame)
 
-    monkeypatch.setattr(pour._Run, "advance_frame", crash_at_12)
+    monkeypatch.setattr(pour._Run, "advance_frame", crash_at)
     with pytest.raises(KeyboardInterrupt):
         sim("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
     broken = tmp_path / "b" / "cup-bowl-f90-fast"
     assert not (broken / "meta.json").exists()
     with np.load(broken / CHECKPOINT_DIR / CHECKPOINT_NAME) as z:
-        assert int(z["frame"]) == 10
+        assert int(z["frame"]) == crash // every * every
+        assert not parcels or z["solver:parcels/counts"][0] > 0, "parcels in flight at the checkpoint"
     monkeypatch.setattr(pour._Run, "advance_frame", advance)
     resumed = sim("cup-bowl-f90-fast", tmp_path / "b", **kwargs)
     assert not (resumed / CHECKPOINT_DIR).exists()
 
     files_a = sorted(p.relative_to(whole) for p in whole.rglob("*") if p.is_file())
     files_b = sorted(p.relative_to(resumed) for p in resumed.rglob("*") if p.is_file())
-    assert files_a == files_b and len(files_a) == 15 + 5
+    assert files_a == files_b and len(files_a) == frames * (2 if parcels else 1) + 5  # (parcels/ too)
     for rel in files_a:
         a, b = (whole / rel).read_bytes(), (resumed / rel).read_bytes()
         if rel.name == "meta.json":  # the wall time differs, nothing else
@@ -146,6 +153,16 @@ def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch):
             assert ma == mb
         else:
             assert a == b, rel
+    if parcels:  # the record holds them: in flight, in the regions' volumes, in the mesh
+        rec = SimulationRecord.open(whole)
+        flying = [len(read_parcels_ply(whole / "parcels" / f"{k:05d}.ply")) for k in range(frames)]
+        assert max(flying) > 0
+        v0 = rec.meta["initial_volume_m3"]
+        for row in rec.volumes():
+            assert 0.0 <= row["parcel_flight_m3"] <= row["flight_m3"] + 1e-12
+            total = row["pourer_m3"] + row["target_m3"] + row["flight_m3"] + row["spilled_m3"]
+            assert total == pytest.approx(v0, rel=1e-4)
+        assert rec.meta["parcels"]["capacity"] == 4096 and abs(rec.meta["mass_drift"]) < 1e-5
 
 
 def test_stale_checkpoint_from_other_settings_restarts(tmp_path):
