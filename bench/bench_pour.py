@@ -39,9 +39,9 @@ sys.path.insert(0, str(HERE))
 from results_io import record, results_path_from_args  # noqa: E402
 
 
-def _run(args, tile, parcels=0):
+def _run(args, tile, parcels=0, stream=False):
     """The pour's scene in a solver with active tiles of edge ``tile`` (0 = dense) and
-    room for ``parcels`` parcels (0: none)."""
+    room for ``parcels`` parcels (0: none; ``stream``: with the stream rule)."""
     from pourgen.config import SimConfig
     from pourgen.sim import pour as P
     from pourgen.sim.scene import build_scene
@@ -49,8 +49,8 @@ def _run(args, tile, parcels=0):
 
     preset = P.get_preset(args.preset)
     scene = build_scene(get_variant(args.variant), preset.dx_m)
-    return P._Run(scene, preset, SimConfig(preset=args.preset, arch="cpu", parcel_capacity=parcels),
-                  tile=tile)
+    config = SimConfig(preset=args.preset, arch="cpu", parcel_capacity=parcels, parcel_stream=stream)
+    return P._Run(scene, preset, config, tile=tile)
 
 
 def child_state(args) -> dict:
@@ -70,7 +70,7 @@ def child_time(args) -> dict:
     import numpy as np
     import taichi as ti
 
-    run = _run(args, args.tile, args.parcels)
+    run = _run(args, args.tile, args.parcels, bool(args.stream))
     with np.load(args.state) as z:
         frame = int(z["frame"])
         run.solver.load_state_dict({k: z[k] for k in z.files if k != "frame"})
@@ -109,10 +109,11 @@ def child_time(args) -> dict:
             "active_share": active, "cells": int(np.prod(s.shape)), "steps": steps}
 
 
-def run_child(mode: str, args, preset: str, state: Path, tile: int = 0, parcels: int = 0) -> dict:
+def run_child(mode: str, args, preset: str, state: Path, tile: int = 0, parcels: int = 0,
+              stream: int = 0) -> dict:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", mode, "--preset", preset,
            "--variant", args.variant, "--at", str(args.at), "--frames", str(args.frames),
-           "--state", str(state), "--tile", str(tile), "--parcels", str(parcels)]
+           "--state", str(state), "--tile", str(tile), "--parcels", str(parcels), "--stream", str(stream)]
     env = dict(os.environ, PYTHONPATH=str(HERE.parent))
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -134,12 +135,13 @@ def main() -> None:
     parser.add_argument("--preset", default="quick", help=argparse.SUPPRESS)
     parser.add_argument("--state", type=Path, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--tile", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--stream", type=int, default=0, help=argparse.SUPPRESS)
     args = parser.parse_args(rest)
     if args.child:
         print(json.dumps(child_state(args) if args.child == "state" else child_time(args)))
         return
     tiles = sorted({0, *(int(t) for t in args.tiles.split(","))})
-    runs = [(t, 0) for t in tiles] + ([(4, args.parcels)] if args.parcels else [])
+    runs = [(t, 0, 0) for t in tiles] + ([(4, args.parcels, 0), (4, args.parcels, 1)] if args.parcels else [])
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for preset in args.presets.split(","):
@@ -152,12 +154,12 @@ def main() -> None:
                 for c in runs:
                     figs[c].append(run_child("time", args, preset, state, *c))
                 print(f"{preset} round {r + 1}/{args.rounds}: " + "; ".join(
-                    f"tile {t}{' parcels' if p else ''}: {figs[(t, p)][-1]['ms_per_step']:.2f} ms/step"
-                    for t, p in runs)
+                    f"tile {t}{' parcels' if p else ''}{' stream' if st else ''}: "
+                    f"{figs[(t, p, st)][-1]['ms_per_step']:.2f} ms/step" for t, p, st in runs)
                     + f"; load {os.getloadavg()[0]:.1f}", flush=True)
 
-            def med(t, key, figs=figs, parcels=0):
-                return statistics.median(f[key] for f in figs[(t, parcels)])
+            def med(t, key, figs=figs, parcels=0, stream=0):
+                return statistics.median(f[key] for f in figs[(t, parcels, stream)])
 
             where = (f"{args.variant} at {args.at} s, {preset} preset, grid {made['shape']}, "
                      f"{args.frames} frames a measurement, median of {args.rounds} interleaved "
@@ -185,16 +187,19 @@ def main() -> None:
                       f"({dense:.2f} ms), CPU {cpu:.2f} x; launches/step "
                       f"{med(t, 'launches_per_step'):.2f} against {med(0, 'launches_per_step'):.2f}; "
                       f"Python share {med(t, 'python_share'):.0%} against {med(0, 'python_share'):.0%}; "
-                      f"active {med(t, 'active_share'):.1%} of {figs[(t, 0)][0]['cells']} cells", flush=True)
-            if args.parcels:
-                with_p, without = med(4, "ms_per_step", parcels=args.parcels), med(4, "ms_per_step")
-                share = med(4, "parcel_share", parcels=args.parcels)
-                out[f"pour_{preset}_parcels_ms_per_step"] = (with_p, "ms", f"tiled step (tile 4) with parcels, {where}")
-                out[f"pour_{preset}_parcels_vs_tile4"] = (
+                      f"active {med(t, 'active_share'):.1%} of {figs[(t, 0, 0)][0]['cells']} cells", flush=True)
+            for stream, name in ((0, "parcels"), (1, "parcels_stream")) if args.parcels else ():
+                with_p = med(4, "ms_per_step", parcels=args.parcels, stream=stream)
+                without = med(4, "ms_per_step")
+                share = med(4, "parcel_share", parcels=args.parcels, stream=stream)
+                rules = "the stranded and stream rules" if stream else "the stranded rule"
+                out[f"pour_{preset}_{name}_ms_per_step"] = (with_p, "ms", f"tiled step (tile 4) with parcels "
+                                                            f"({rules}), {where}")
+                out[f"pour_{preset}_{name}_vs_tile4"] = (
                     with_p / without, "ratio", f"tiled step (tile 4) without parcels ({without:.2f} ms), "
-                    f"same state and rounds, {share:.1%} of the liquid in parcels, {where}")
-                print(f"{preset}: with parcels {with_p:.2f} ms/step = {with_p / without:.2f} x without "
-                      f"({without:.2f} ms); {share:.1%} of the liquid in parcels", flush=True)
+                    f"same state and rounds; parcels by {rules}, {share:.2%} of the liquid in them, {where}")
+                print(f"{preset}: with parcels ({rules}) {with_p:.2f} ms/step = {with_p / without:.2f} x "
+                      f"without ({without:.2f} ms); {share:.2%} of the liquid in parcels", flush=True)
     record(results, out)
 
 
