@@ -284,12 +284,9 @@ def dataset_report(dataset_dir, out_dir) -> None:
 @set_option
 def train(dataset_dir, model, task, config_path, out_dir, resume, overrides) -> None:
     """Train a detection or tracking network (cnn, mfcnn, lstm) on a dataset."""
-    from pourgen.config import parse_override
-
-    fixed = dict((".".join(k), v) for k, v in map(parse_override, overrides))
     run_training = stage("train.loop", "train")
     ckpt = run_training(config_path, _dir(dataset_dir), _dir(out_dir), model=model, task=task,
-                        overrides=fixed, resume=resume)
+                        overrides=list(overrides), resume=resume)
     click.echo(f"checkpoint: {ckpt}")
 
 

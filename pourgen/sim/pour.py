@@ -236,12 +236,13 @@ class _Run:
                                 pivot_m=np.array(motion.pivot_m))
             s.step(b - a)
 
-    def volumes(self, frame: int, parcels: dict) -> tuple[float, ...]:
+    def volumes(self, frame: int, parcels: dict | None = None) -> tuple[float, ...]:
         """(pourer, target, flight, spilled, parcels) m^3 now, the pourer at its frame pose:
         sums of one read of the solver's mass field (float64, as the solver's own volume
         sums), with each parcel (``parcels``, :meth:`FreeSurfaceLBM.parcels`) counted in
         the region of the cell it is in; the last, the part of the flight volume the
-        parcels carry."""
+        parcels carry (``parcels`` None: the solver's now)."""
+        parcels = self.solver.parcels() if parcels is None else parcels
         mass = self.solver.mass_field().astype(np.float64)
         cells = np.floor((parcels["position_m"] - self.scene.domain_lo_m) / self.scene.dx_m).astype(np.int64)
         cells = tuple(np.clip(cells, 0, np.array(mass.shape) - 1).T)
@@ -270,10 +271,12 @@ class _Run:
         paths = [record_dir / "liquid" / frame_name(k, "ply") for k in range(frames)]
         return liquid_coherence(paths, bodies, SPILL_LAYER_CELLS * sc.dx_m)
 
-    def surface(self, parcels: dict):
-        """The liquid's surface now: the grid's, and the parcels' drops and streams."""
+    def surface(self, parcels: dict | None = None):
+        """The liquid's surface now: the grid's, and the parcels' drops and streams
+        (``parcels`` None: the solver's now)."""
         from pourgen.sim.lattice import CELL_SOLID
 
+        parcels = self.solver.parcels() if parcels is None else parcels
         s, liq = self.solver, self.liquid
         grid = liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
                               solid=s.cell_types() == CELL_SOLID,

@@ -155,7 +155,7 @@ def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
         run.advance_frame(frame)
         if frame < 57 or frame % 3:
             continue
-        pourer, target, flight, spilled = run.volumes(frame)
+        pourer, target, flight, spilled, _ = run.volumes(frame)
         pourer_mask = scene.cavity_mask(scene.pourer, scene.pourer_pose(frame / run.fps), run.centres)
         regions = {"pourer": pourer_mask, "target": run.target_mask & ~pourer_mask,
                    "spilled": run.spill_mask & ~pourer_mask}
