@@ -632,14 +632,14 @@ class FreeSurfaceLBM:
         its stream, -1 none), ``age_s`` (N,) since its birth; in slot order."""
         self._start()
         a = self._parcel_arrays()
-        dx, dt = self.units.dx_m, self.units.dt_s
-        return {
-            "position_m": self.origin_m + (a["pos"].astype(np.float64) - 1.0) * dx,
-            "velocity_m_s": a["vel"].astype(np.float64) * (dx / dt),
-            "volume_m3": a["mass"].astype(np.float64) * dx**3,
+        u = self.units
+        return {  # (padded cell coordinates: cell i spans [i, i + 1), the grid's origin at 1)
+            "position_m": self.origin_m + u.to_si_length(a["pos"].astype(np.float64) - 1.0),
+            "velocity_m_s": u.to_si_velocity(a["vel"].astype(np.float64)),
+            "volume_m3": u.to_si_volume(a["mass"].astype(np.float64)),
             "id": a["pid"].astype(np.int64),
             "prev": a["prev"].astype(np.int64),
-            "age_s": (self.steps - a["born"].astype(np.int64)) * dt,
+            "age_s": u.to_si_time(self.steps - a["born"].astype(np.int64)),
         }
 
     def liquid_volume_m3(self) -> float:
