@@ -22,8 +22,9 @@ Where parcels are born (the rules, both decided in the step's conversion kernel)
   it breaks into cell-sized lumps. Emitting only the cells with no fluid neighbour left
   the thicker lumps on the grid (cup-bowl-f90-fast, quick, 4 s: a median of 14 airborne
   pieces with 55 % in the largest, against 5 and 68 % without parcels; docs/pours.md
-  has what each rule does). Inside a container (a splash in the bowl, a film in the cup) and on walls (a film, a drop, the
-  liquid running over the lip) the grid keeps its liquid.
+  has what each rule does). Inside a container (a splash in the bowl, a film in the
+  cup) and on walls (a film, a drop, the liquid running over the lip) the grid keeps its
+  liquid.
 * **the stranded rule**: mass that a cell turning to gas must hand on, with no liquid
   neighbour to take it (before, it stayed in the gas cell, in mid-air, until liquid
   passed by), anywhere in the grid. That includes a deficit (an emptied cell's mass
