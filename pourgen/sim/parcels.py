@@ -423,13 +423,6 @@ def deposit(ps: ti.template(), f: ti.template(), flag: ti.template(), bulk: ti.t
         ps.counts[ParcelSet.IN_USE] = w
 
 
-@ti.kernel
-def set_container(cont: ti.template(), c: ti.i32, words: ti.types.ndarray(dtype=ti.f32, ndim=1)):
-    """Container slot ``c``'s words (see :data:`_CONTAINER_WORDS`)."""
-    for w in range(_CONTAINER_WORDS):
-        cont[c, w] = words[w]
-
-
 def container_words(pose_4x4, origin_m, dx_m: float, radius_m: float, z_lo_m: float,
                     z_hi_m: float):
     """The 16 words of a container at ``pose_4x4`` (body -> world): body = M q + b for a

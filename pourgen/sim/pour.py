@@ -60,9 +60,9 @@ from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, sta
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
 
-#: the cup's inside is 64 mm across: presets are named by how many cells span it
 #: the spill layer's cylinder for the parcels' stream rule: wider than any scene
 TABLE_RADIUS_M = 100.0
+#: the cup's inside is 64 mm across: presets are named by how many cells span it
 CUP_INNER_DIAMETER_M = 0.064
 POSE_UPDATE_CELLS = 0.25
 #: config keys that do not change a record's bytes (the backend: "auto" and "cpu" may
@@ -489,6 +489,11 @@ def _parcel_summary(rows: list, flight_share: np.ndarray, capacity: int) -> dict
     return out
 
 
+#: config keys added since records began, at the value that gives what records made before
+#: them did: water (its surface tension written out, mended below) and no parcels
+_BEFORE_KEYS = {"liquid": DEFAULT_LIQUID, "parcel_capacity": 0, "parcel_stream": False}
+
+
 def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) -> None:
     """A UserError when the complete record at ``record_dir`` was simulated with other
     settings than these (it is kept: another output folder, or deleting it, reruns).
@@ -500,9 +505,7 @@ def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) 
              "variant.pourer_source": pour.pourer_source, "variant.target_source": pour.target_source}
     if "config" in meta:
         asked.update({f"config.{k}": v for k, v in _physics(config).items()})
-        # records from before liquids were named (water, its surface tension written out)
-        # and before parcels (none)
-        earlier = {"liquid": DEFAULT_LIQUID, "parcel_capacity": 0, **meta["config"]}
+        earlier = {**_BEFORE_KEYS, **meta["config"]}
         if earlier.get("surface_tension_n_m") == get_liquid(earlier["liquid"]).surface_tension_n_m:
             earlier["surface_tension_n_m"] = -1.0
         meta = {**meta, "config": earlier}

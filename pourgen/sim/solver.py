@@ -88,6 +88,12 @@ SOA_BY_ARCH = {"cpu": False, "cuda": True, "vulkan": True}
 #: in one process).
 CELL_ORDER = (0,) + tuple(range(1, L.Q, 2)) + tuple(range(2, L.Q, 2))
 __all__ = ["FreeSurfaceLBM", "SimulationBlowUp", "ensure_taichi"]
+
+#: a parcel's fields in a state dict (parcels.ParcelSet's names), and none of them
+_PARCEL_KEYS = ("pos", "vel", "mass", "pid", "prev", "born")
+_NO_PARCELS = {"pos": np.zeros((0, 3), np.float32), "vel": np.zeros((0, 3), np.float32),
+               "mass": np.zeros(0, np.float32), "pid": np.zeros(0, np.int32),
+               "prev": np.zeros(0, np.int32), "born": np.zeros(0, np.int32)}
 _STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
                "mass0", "shape")
 
@@ -328,14 +334,16 @@ class FreeSurfaceLBM:
             self._place_containers()
 
     def _place_containers(self) -> None:
-        """The containers' cylinders at their obstacles' poses into the parcel fields."""
+        """The containers' cylinders at their obstacles' poses into the parcel fields (the
+        unused slots zero)."""
         ps = self._fields.parcels
         if ps is None:
             return
+        words = np.zeros(ps.containers.shape, dtype=np.float32)
         for c, (name, pose, r, z0, z1) in enumerate(self._containers):
             at = self._moving[name].pose if name is not None else pose
-            P.set_container(ps.containers, c, P.container_words(at, self.origin_m, self.units.dx_m,
-                                                                r, z0, z1))
+            words[c] = P.container_words(at, self.origin_m, self.units.dx_m, r, z0, z1)
+        ps.containers.from_numpy(words)
 
     # ------------------------------------------------------------------ initial state
     def _start(self) -> None:
@@ -390,7 +398,6 @@ class FreeSurfaceLBM:
             return
         ps.counts.fill(0)
         ps.last.fill(-1)
-        ps.containers.fill(0.0)
         self._place_containers()
 
     def _pad(self, a: np.ndarray, value, dtype) -> np.ndarray:
@@ -610,20 +617,19 @@ class FreeSurfaceLBM:
         """Total liquid mass in lattice units (the grid's and the parcels'), in float64."""
         return float(np.sum(self.mass_field(), dtype=np.float64)) + self.parcel_mass()
 
-    def _parcel_arrays(self) -> dict:
-        """The parcels in use as numpy arrays (lattice units; empty without parcels)."""
+    def _parcel_arrays(self, keys=_PARCEL_KEYS) -> dict:
+        """The parcels in use as numpy arrays, field ``keys`` of the parcel set (lattice
+        units; empty without parcels)."""
         ps = self._fields.parcels
         n = 0 if ps is None else int(ps.counts[P.ParcelSet.IN_USE])
         if n == 0:
-            return {"pos": np.zeros((0, 3), np.float32), "vel": np.zeros((0, 3), np.float32),
-                    "mass": np.zeros(0, np.float32), "pid": np.zeros(0, np.int32),
-                    "prev": np.zeros(0, np.int32), "born": np.zeros(0, np.int32)}
-        return {k: getattr(ps, k).to_numpy()[:n] for k in ("pos", "vel", "mass", "pid", "prev", "born")}
+            return {k: _NO_PARCELS[k] for k in keys}
+        return {k: getattr(ps, k).to_numpy()[:n] for k in keys}
 
     def parcel_mass(self) -> float:
         """Mass the parcels carry, lattice units, summed in float64."""
         self._start()
-        return float(np.sum(self._parcel_arrays()["mass"], dtype=np.float64))
+        return float(np.sum(self._parcel_arrays(("mass",))["mass"], dtype=np.float64))
 
     def parcels(self) -> dict:
         """The parcels in flight, in SI: ``position_m`` (N, 3) world, ``velocity_m_s`` (N, 3),
@@ -768,7 +774,7 @@ class FreeSurfaceLBM:
         if n > ps.capacity:
             raise UserError(f"checkpoint holds {n} parcels, more than the store's {ps.capacity}: "
                             "raise sim.parcel_capacity")
-        for k in ("pos", "vel", "mass", "pid", "prev", "born"):
+        for k in _PARCEL_KEYS:
             field = getattr(ps, k)
             full = field.to_numpy()
             full[:n] = np.asarray(d[f"parcels/{k}"])
