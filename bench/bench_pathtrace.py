@@ -45,7 +45,8 @@ from results_io import record, results_path_from_args, skip  # noqa: E402
 from pourgen.records import VISIBLE_LIQUID  # noqa: E402
 from pourgen.render import assets  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
-from pourgen.render.renderer import MATT, TABLE_HALF_SIZE_M, TABLE_TILE_M, LiquidShading, Renderer, tone_map  # noqa: E402
+from pourgen.render.lighting import tone_map  # noqa: E402
+from pourgen.render.renderer import MATT, TABLE_HALF_SIZE_M, TABLE_TILE_M, LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
 from pourgen.render.sequence import TEXTURE_TILES  # noqa: E402
 from pourgen.render.synthetic import write_synthetic_simulation  # noqa: E402

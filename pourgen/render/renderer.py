@@ -27,41 +27,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
-from pourgen.render import medium, occlusion, shaders
+from pourgen.render import lighting, medium, occlusion, shaders, shadows
 from pourgen.render.assets import Environment, Material, srgb_to_linear
-from pourgen.render.camera import FAR_M, Camera, look_at, rigid_inverse
+from pourgen.render.camera import FAR_M, Camera
 from pourgen.render.gl import create_context
+from pourgen.render.lighting import rotation_z, tone_map
 from pourgen.render.meshes import MeshData, is_closed, signed_volume_m3
 
 TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
 AMODAL_MASKS = {VISIBLE_POURER: (True, False, False, False), VISIBLE_TARGET: (False, True, False, False)}
 ALL = (True, True, True, True)
-SHADOW_MAP_PX = 512
-SHADOW_MARGIN_M = 0.04
-# Share of the key light a water-like liquid (IOR 1.33) lets through to its shadow (it
-# bends the rest aside); an index-matched liquid (IOR 1) bends nothing and casts none.
-WATER_SHADOW_TRANSMITTANCE = 0.55
 FAR_DISTANCE_M = 1.0e6  # the shadow map's "nothing here"
 ENV_BACKDROP_DISTANCE_M = 0.8 * FAR_M
 REFLECTION_STEP_M = 0.015  # 16 steps: what a reflection meets within 24 cm is found on screen
 MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
-CONTACT_DARKENING = 0.6  # share of the sky a container standing on the table hides at its edge
 GL_SRGB8_ALPHA8 = 0x8C43
-
-
-def tone_map(radiance: np.ndarray, exposure: float) -> np.ndarray:
-    """Display values in [0, 1] of linear ``radiance`` (..., 3): the shaders' tone curve
-    (ACES filmic fit, display gamma 2) after multiplying by ``exposure``."""
-    x = np.asarray(radiance, np.float64) * exposure
-    y = np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
-    return np.sqrt(y)
-
-
-def rotation_z(angle_deg: float) -> np.ndarray:
-    """(3, 3) rotation about world z by ``angle_deg``."""
-    a = math.radians(angle_deg)
-    return np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True)
@@ -242,7 +223,7 @@ class Renderer:
         self.back_fbo.color_mask = (ALL, (False, False, True, False))  # labels: the liquid mask only
         self.amodal_fbo = ctx.framebuffer([self.out_labels])
         self.plain_fbo = ctx.framebuffer([target(4)], ctx.depth_renderbuffer(size))
-        self.shadow_map = ctx.texture((SHADOW_MAP_PX, SHADOW_MAP_PX), 2, dtype="f4")
+        self.shadow_map = ctx.texture((shadows.SHADOW_MAP_PX, shadows.SHADOW_MAP_PX), 2, dtype="f4")
         self.shadow_map.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.shadow_map.repeat_x = self.shadow_map.repeat_y = False
         self.shadow_fbo = ctx.framebuffer([self.shadow_map])
@@ -400,24 +381,9 @@ class Renderer:
         crop_u, crop_v = min(1.0, aspect / video_aspect), min(1.0, video_aspect / aspect)
         return model, (crop_u / 2.0, -crop_v / 2.0), (0.5, 0.5)
 
-    def _key_dir_world(self) -> np.ndarray:
-        return self.env_rotation @ self.env.key_dir.astype(float)
-
-    def _table_radiance(self) -> np.ndarray:
-        """(3,) radiance of the table as things above it see it: its mean albedo lit from above."""
-        env = self.env
-        up = np.array([0.0, 0.0, 1.0])
-        table_irradiance = env.irradiance(up) + env.key_rgb * max(float(env.key_dir[2]), 0.0)
-        return self.table_albedo * table_irradiance / math.pi
-
-    def _objects_sh(self) -> np.ndarray:
-        """Harmonics of the light on things above the table: the environment above, the
-        table below."""
-        return self.env.sh_over(self._table_radiance())
-
     def _upload_sky(self, poses: dict[str, np.ndarray]) -> None:
         """Each container's per-vertex sky light for this frame's pose and environment."""
-        below = self._table_radiance()
+        below = lighting.table_radiance(self.env, self.table_albedo)
         for name, c in self.containers.items():
             if c.gpu.count == 0:
                 continue
@@ -429,43 +395,30 @@ class Renderer:
     def _lighting_uniforms(self, prog) -> None:
         env = self.env
         _set(prog, "u_world_to_env", self.env_rotation.T)
-        _set_array(prog, "u_sh", self._objects_sh())
+        _set_array(prog, "u_sh", lighting.objects_sh(env, self.table_albedo))
         _set(prog, "u_exposure", float(env.exposure * self.exposure_gain))
-        _set(prog, "u_key_dir", self._key_dir_world())
+        _set(prog, "u_key_dir", lighting.key_dir_world(env, self.env_rotation))
         _set(prog, "u_key_rgb", env.key_rgb.astype(float))
 
-    def _shadow_pass(self, poses: dict[str, np.ndarray], liquid: MeshData | None, casters) -> np.ndarray:
-        """Render the shadow map of the key light; returns the (4, 4) world -> (map uv,
-        distance along the light) matrix and fills ``self.shadow_texel``."""
-        key = self._key_dir_world()
-        # Fitted to the containers (all of them, so removing one from the casters changes
-        # nothing else), with a margin for liquid beside them; to the liquid if there are none.
-        points = [(np.asarray(poses[n], float) @ c.corners.T).T[:, :3] for n, c in self.containers.items()]
-        if not points and liquid is not None and not liquid.empty:
-            points.append(np.array([liquid.vertices.min(axis=0), liquid.vertices.max(axis=0)], float))
+    def _shadow_pass(self, poses: dict[str, np.ndarray], liquid: MeshData | None, casters) -> shadows.ShadowFrame:
+        """Render the shadow map of the key light for ``casters`` (container names) and
+        ``liquid`` (None: no liquid shadow); returns where the map looks from."""
+        has_liquid = liquid is not None and not liquid.empty
+        bounds = np.array([liquid.vertices.min(axis=0), liquid.vertices.max(axis=0)], float) if has_liquid else None
+        points = shadows.caster_points([(poses[n], c.corners) for n, c in self.containers.items()], bounds)
+        frame = shadows.fit(points, lighting.key_dir_world(self.env, self.env_rotation))
         self.shadow_fbo.use()
         self.shadow_fbo.clear(FAR_DISTANCE_M, FAR_DISTANCE_M, 0.0, 0.0)
-        if not points:
-            self.shadow_texel = (1.0 / SHADOW_MAP_PX, 0.0)
-            return np.eye(4)
-        points = np.vstack(points)
-        centre = (points.min(axis=0) + points.max(axis=0)) / 2.0
-        light_view = rigid_inverse(look_at(centre + key, centre))
-        local = points @ light_view[:3, :3].T + light_view[:3, 3]
-        lo, hi = local.min(axis=0) - SHADOW_MARGIN_M, local.max(axis=0) + SHADOW_MARGIN_M
-        half = float(max(hi[0] - lo[0], hi[1] - lo[1])) / 2.0  # square texels
-        mid = (lo + hi) / 2.0
-        near, far = -hi[2], -lo[2]
-        proj = np.array([[1 / half, 0, 0, -mid[0] / half], [0, 1 / half, 0, -mid[1] / half],
-                         [0, 0, -2 / (far - near), -(far + near) / (far - near)], [0, 0, 0, 1]])
-        ctx, prog = self.ctx, self.progs["shadow"]
+        if frame is shadows.EMPTY:
+            return frame
+        ctx, prog, px = self.ctx, self.progs["shadow"], frame.map_px
         # Nothing is drawn into the border texels, which lookups outside the map clamp to.
-        self.shadow_fbo.scissor = (1, 1, SHADOW_MAP_PX - 2, SHADOW_MAP_PX - 2)
+        self.shadow_fbo.scissor = (1, 1, px - 2, px - 2)
         ctx.disable(self.mgl.DEPTH_TEST | self.mgl.CULL_FACE)
         ctx.enable(self.mgl.BLEND)
         ctx.blend_equation = self.mgl.MIN
-        _set(prog, "u_view", light_view)
-        _set(prog, "u_proj", proj)
+        _set(prog, "u_view", frame.view)
+        _set(prog, "u_proj", frame.proj)
         # Of a closed mesh the nearest surface towards the light faces it: the faces turned
         # away change no minimum and are culled. This projection keeps y, so light-facing
         # faces wind counter-clockwise, which the context (clockwise fronts, for the
@@ -476,7 +429,7 @@ class Renderer:
             _set(prog, "u_caster", np.array([1.0, 0.0]))
             self._cull_if(self.containers[name].closed)
             self.containers[name].gpu.draw("shadow")
-        if liquid is not None and not liquid.empty:
+        if has_liquid:
             _set(prog, "u_model", np.eye(4))
             _set(prog, "u_caster", np.array([0.0, 1.0]))
             self._cull_if(liquid.closed)
@@ -485,10 +438,7 @@ class Renderer:
         ctx.blend_equation = self.mgl.FUNC_ADD
         ctx.disable(self.mgl.BLEND)
         self.shadow_fbo.scissor = None
-        self.shadow_texel = (1.0 / SHADOW_MAP_PX, 2.0 * half / SHADOW_MAP_PX)
-        to_map = np.array([[0.5 / half, 0, 0, 0.5 - 0.5 * mid[0] / half], [0, 0.5 / half, 0, 0.5 - 0.5 * mid[1] / half],
-                           [0, 0, -1.0, 0], [0, 0, 0, 1]])
-        return to_map @ light_view
+        return frame
 
     def _cull_if(self, closed: bool) -> None:
         if closed:
@@ -496,22 +446,8 @@ class Renderer:
         else:
             self.ctx.disable(self.mgl.CULL_FACE)
 
-    def _contacts(self, poses: dict[str, np.ndarray]) -> np.ndarray:
-        """(2, 4) per container: world xy of its footprint centre, its radius and how much
-        the table darkens at its edge (0.6 standing on it, fading as it is lifted by a
-        quarter of its radius; a missing container darkens nothing)."""
-        out = np.zeros((2, 4))
-        out[:, 2] = 1.0
-        for i, (name, c) in enumerate(list(self.containers.items())[:2]):
-            pose = np.asarray(poses[name], float)
-            base = pose @ np.array([0.0, 0.0, c.corners[:, 2].min(), 1.0])
-            height = max(float((pose @ c.corners.T)[2].min()), 0.0)
-            radius = max(c.radius_m, 1e-3)
-            out[i] = (base[0], base[1], radius, CONTACT_DARKENING * math.exp(-height / (0.25 * radius)))
-        return out
-
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
-                     poses: dict[str, np.ndarray], backdrop_distance_m: float, light_matrix: np.ndarray,
+                     poses: dict[str, np.ndarray], backdrop_distance_m: float, shadow: shadows.ShadowFrame,
                      plain_liquid: bool = False) -> None:
         ctx = self.ctx
         fbo.use()
@@ -520,9 +456,8 @@ class Renderer:
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
         self.env_texture.use(location=1)
         self.shadow_map.use(location=2)
-        contacts = self._contacts(poses)
         self._upload_sky(poses)
-        radius_px = max(1.0, math.tan(self.env.key_spread_rad) * 0.05 / max(self.shadow_texel[1], 1e-6))
+        contacts = lighting.contacts([(poses[n], c.corners, c.radius_m) for n, c in self.containers.items()])
         for kind in shaders.OPAQUE_KINDS:
             prog = self.progs[kind]
             _set(prog, "u_view", view)
@@ -532,12 +467,8 @@ class Renderer:
             _set(prog, "u_env", 1)
             _set(prog, "u_shadow", 2)
             self._lighting_uniforms(prog)
-            _set(prog, "u_light_matrix", light_matrix)
-            _set(prog, "u_shadow_offset_m", 1.5 * self.shadow_texel[1])
-            _set(prog, "u_table_irradiance", self.env.irradiance(self.env_rotation.T @ np.array([0.0, 0.0, 1.0])))
-            _set(prog, "u_shadow_texel", np.array(self.shadow_texel, float))
-            _set(prog, "u_shadow_radius", float(min(radius_px, 4.0)))
-            _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
+            self._shadow_uniforms(prog, shadow)
+            _set(prog, "u_table_irradiance", lighting.table_irradiance(self.env, self.env_rotation))
             _set_array(prog, "u_contact", contacts)
         # Front to back, so the depth test rejects hidden table and backdrop fragments early.
         if plain_liquid:
@@ -556,6 +487,13 @@ class Renderer:
         texture = "overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"
         self._draw_opaque(self.backdrop_kind, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
 
+    def _shadow_uniforms(self, prog, shadow: shadows.ShadowFrame) -> None:
+        _set(prog, "u_light_matrix", shadow.to_map)
+        _set(prog, "u_shadow_offset_m", 1.5 * shadow.texel_m)
+        _set(prog, "u_shadow_texel", np.array(shadow.texel, float))
+        _set(prog, "u_shadow_radius", shadows.penumbra_px(self.env.key_spread_rad, shadow.texel_m))
+        _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
+
     def _draw_opaque(self, kind: str, gpu: _GpuMesh, texture: str, model, scale, cls: float,
                      offset=(0.0, 0.0), material: Material = MATT) -> None:
         prog = self.progs[kind]
@@ -566,8 +504,7 @@ class Renderer:
         _set(prog, "u_class", cls)
         _set(prog, "u_f0", float(material.f0))
         _set(prog, "u_roughness", float(material.roughness))
-        env_width = self.env.radiance.shape[1]
-        _set(prog, "u_env_lod", max(0.0, math.log2(max(material.roughness * env_width / (2 * math.pi), 1.0))))
+        _set(prog, "u_env_lod", lighting.env_lod(material.roughness, self.env.radiance.shape[1]))
         gpu.draw(kind)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
@@ -599,7 +536,7 @@ class Renderer:
         _set(prog, "u_reflectivity", float(shading.reflectivity))
         _set(prog, "u_reflection_step_m", REFLECTION_STEP_M)
         self._lighting_uniforms(prog)
-        _set(prog, "u_key_dir_view", view[:3, :3] @ self._key_dir_world())
+        _set(prog, "u_key_dir_view", view[:3, :3] @ lighting.key_dir_world(self.env, self.env_rotation))
         _set(prog, "u_key_highlight", tone_map(self.env.key_radiance, self.env.exposure * self.exposure_gain))
         _set(prog, "u_liquid_shininess", 180.0)
         _set(prog, "u_liquid_specular", 0.9)
@@ -655,12 +592,10 @@ class Renderer:
             self.liquid.upload(liquid)
         casters = [n for n in self.containers if shadow_casters is None or n in shadow_casters]
         casts = has_liquid and (shading.ior != 1.0 or shading.has_medium)  # an index-matched clear liquid: none
-        light_matrix = self._shadow_pass(poses, liquid if casts else None, casters)
-        self.liquid_transmittance = 1.0 - (1.0 - WATER_SHADOW_TRANSMITTANCE) * min(1.0, (shading.ior - 1.0) / 0.33)
-        if shading.has_medium:  # what the liquid's body absorbs and scatters away, too
-            self.liquid_transmittance *= medium.shadow_transmittance(shading.absorption_per_m,
-                                                                     shading.scattering_per_m)
-        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, light_matrix)
+        shadow = self._shadow_pass(poses, liquid if casts else None, casters)
+        self.liquid_transmittance = shadows.liquid_transmittance(shading.ior, shading.absorption_per_m,
+                                                                 shading.scattering_per_m)
+        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, shadow)
         if has_liquid:
             self._liquid_passes(camera, view, proj, shading, liquid.closed)
         self._amodal_pass(view, proj, poses)
@@ -681,9 +616,9 @@ class Renderer:
         has_liquid = liquid is not None and not liquid.empty
         if has_liquid:
             self.liquid.upload(liquid)
-        light_matrix = self._shadow_pass(poses, None, [])  # an empty map: nothing shadowed
+        shadow = self._shadow_pass(poses, None, [])  # an empty map: nothing shadowed
         self._opaque_pass(self.plain_fbo, camera, camera.view(), self.projection(camera), poses,
-                          backdrop_distance_m, light_matrix, plain_liquid=has_liquid)
+                          backdrop_distance_m, shadow, plain_liquid=has_liquid)
         rgb = np.frombuffer(self.plain_fbo.read(components=3, alignment=1), np.uint8)
         return rgb.reshape(self.height, self.width, 3)
 

@@ -55,7 +55,7 @@ CONTAINER_VS = _MESH_VS.replace("{defines}", "#define SKY_ATTRIBUTE")
 # reflect the mip-mapped environment map itself (the main light's highlight included).
 # ``tone`` maps radiance times the exposure to display values: the ACES filmic fit
 # (Narkowicz 2015) and a display gamma of 2 (a square root: llvmpipe's pow costs several
-# times as much; ``pourgen.render.renderer.tone_map`` is the same in numpy). Albedo
+# times as much; ``pourgen.render.lighting.tone_map`` is the same in numpy). Albedo
 # textures are sRGB, decoded to linear by the sampler.
 LIGHTING_GLSL = """
 const float PI = 3.14159265359;

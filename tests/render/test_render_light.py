@@ -12,7 +12,8 @@ from render_fixtures import checker, cup, translation
 from pourgen.records import VISIBLE_NONE, VISIBLE_TARGET
 from pourgen.render import assets
 from pourgen.render.camera import Camera, look_at
-from pourgen.render.renderer import LiquidShading, rotation_z, tone_map
+from pourgen.render.lighting import rotation_z, tone_map
+from pourgen.render.renderer import LiquidShading
 
 W, H = 160, 120
 SUN_ELEVATION_DEG, SUN_AZIMUTH_DEG = 45.0, 30.0
