@@ -31,8 +31,10 @@ from pourgen.render import lighting, medium, occlusion, shaders, shadows
 from pourgen.render.assets import Environment, Material, srgb_to_linear
 from pourgen.render.camera import FAR_M, Camera
 from pourgen.render.gl import create_context
+from pourgen.render.gpu import GpuMesh, Texture, Textures
 from pourgen.render.lighting import rotation_z, tone_map
 from pourgen.render.meshes import MeshData, is_closed, signed_volume_m3
+from pourgen.render.shaders import Surface
 
 TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
@@ -42,7 +44,8 @@ FAR_DISTANCE_M = 1.0e6  # the shadow map's "nothing here"
 ENV_BACKDROP_DISTANCE_M = 0.8 * FAR_M
 REFLECTION_STEP_M = 0.015  # 16 steps: what a reflection meets within 24 cm is found on screen
 MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
-GL_SRGB8_ALPHA8 = 0x8C43
+# The texture each backdrop surface shows: a video frame, or what passes over the environment.
+BACKDROP_TEXTURES = {Surface.BACKDROP: Texture.BACKDROP, Surface.BACKDROP_ENV: Texture.OVERLAY}
 
 
 @dataclass(frozen=True)
@@ -103,60 +106,6 @@ def _quad(half_x: float, half_y: float) -> MeshData:
     return MeshData(v, n, np.array([[0, 1, 2], [0, 2, 3]], "u4"))
 
 
-class _GpuMesh:
-    """Vertex and index buffers of one mesh with a vertex array per program (made on first
-    use); buffers are reused (and grown when needed) when the mesh changes every frame."""
-
-    def __init__(self, ctx, programs):
-        self.ctx, self.programs = ctx, programs
-        self.vbo = self.ibo = self.sky = None
-        self.vaos = {}
-        self.count = 0
-
-    def upload(self, mesh: MeshData) -> None:
-        self.count = 3 * len(mesh.faces)
-        if self.count == 0:
-            return
-        vdata, idata = mesh.interleaved(), mesh.index_bytes()
-        if self.vbo is None or self.vbo.size < len(vdata) or self.ibo.size < len(idata):
-            self.release()
-            self.vbo = self.ctx.buffer(reserve=max(len(vdata), 1024) * 3 // 2)
-            self.ibo = self.ctx.buffer(reserve=max(len(idata), 1024) * 3 // 2)
-        self.vbo.write(vdata)
-        self.ibo.write(idata)
-
-    def upload_sky(self, sky: np.ndarray) -> None:
-        """Per-vertex sky light (V, 4) float32 (irradiance, open share) for programs that read ``in_sky``."""
-        data = np.ascontiguousarray(sky, dtype="f4").tobytes()
-        if self.sky is None:
-            self.sky = self.ctx.buffer(data)
-        else:
-            self.sky.write(data)
-
-    def draw(self, key: str) -> None:
-        """Draw with program ``key`` of the renderer's programs."""
-        if not self.count:
-            return
-        vao = self.vaos.get(key)
-        if vao is None:
-            prog = self.programs[key]
-            attrs = [a for a in ("in_position", "in_normal") if prog.get(a, None) is not None]
-            fmt = "3f 3f" if "in_normal" in attrs else "3f 12x"
-            content = [(self.vbo, fmt, *attrs)]
-            if prog.get("in_sky", None) is not None:
-                content.append((self.sky, "4f", "in_sky"))
-            vao = self.vaos[key] = self.ctx.vertex_array(prog, content, self.ibo, 4)
-        vao.render(vertices=self.count)
-
-    def release(self) -> None:
-        for vao in self.vaos.values():
-            vao.release()
-        for buf in (self.vbo, self.ibo, self.sky):
-            if buf is not None:
-                buf.release()
-        self.vaos, self.vbo, self.ibo, self.sky = {}, None, None, None
-
-
 @dataclass
 class _Container:
     """A container on the GPU: its mesh, visible class, texture tiling and coat; the
@@ -164,7 +113,7 @@ class _Container:
     metres; its baked visibility and the mean (linear) albedo of its texture; ``closed``:
     watertight and wound outwards (its faces away from a light may be culled)."""
 
-    gpu: _GpuMesh
+    gpu: GpuMesh
     visible_class: int
     tiles: tuple[float, float]
     material: Material
@@ -195,8 +144,7 @@ class Renderer:
             return ctx.program(vertex_shader=vs, fragment_shader=fs)
 
         self.progs = {
-            **{kind: program(shaders.opaque_fs(kind), shaders.CONTAINER_VS if kind == "container" else shaders.MESH_VS)
-               for kind in shaders.OPAQUE_KINDS},
+            **{surface: program(shaders.opaque_fs(surface), shaders.opaque_vs(surface)) for surface in Surface},
             "back": program(shaders.LIQUID_BACK_FS),
             "back_closed": program(shaders.LIQUID_BACK_CLOSED_FS),
             "amodal": program(shaders.AMODAL_FS),
@@ -231,57 +179,30 @@ class Renderer:
         self.containers: dict[str, _Container] = {}
         self._baked: dict[bytes, occlusion.Occlusion] = {}  # by mesh bytes: a sequence's containers recur
         self.sky_directions = occlusion.sphere_directions()
-        self.liquid = _GpuMesh(ctx, self.progs)
-        self.table = _GpuMesh(ctx, self.progs)
+        self.liquid = GpuMesh(ctx, self.progs)
+        self.table = GpuMesh(ctx, self.progs)
         self.table.upload(_quad(TABLE_HALF_SIZE_M, TABLE_HALF_SIZE_M))
         self.table_material = Material(0.04, 0.35)
         self.table_albedo = np.full(3, 0.4)
-        self.backdrop = _GpuMesh(ctx, self.progs)
+        self.backdrop = GpuMesh(ctx, self.progs)
         self.backdrop.upload(_quad(1.0, 1.0))
-        self.textures: dict[str, object] = {}
-        self._mipmapped: dict[str, np.ndarray] = {}
-        self.set_texture("table", np.full((2, 2, 3), 160, np.uint8))
-        self.set_texture("backdrop", np.zeros((2, 2, 3), np.uint8))
-        self.set_texture("plain_liquid", np.full((2, 2, 3), 200, np.uint8))
+        self.textures = Textures(ctx)
+        self.set_texture(Texture.TABLE, np.full((2, 2, 3), 160, np.uint8))
+        self.set_texture(Texture.BACKDROP, np.zeros((2, 2, 3), np.uint8))
+        self.set_texture(Texture.PLAIN_LIQUID, np.full((2, 2, 3), 200, np.uint8))
         self.env: Environment | None = None
         self.env_texture = None
-        self.backdrop_kind = "backdrop"
+        self.backdrop_surface = Surface.BACKDROP
         self.liquid_transmittance = 1.0
         self.set_environment_radiance("uniform", np.full((8, 16, 3), 0.5, np.float32))
         self.set_light()
 
     # ---- sequence set-up -------------------------------------------------------------
-    def set_texture(self, key: str, image: np.ndarray) -> None:
-        """Upload an (H, W, 3) uint8 image (top row first) as texture ``key``: "table",
-        "backdrop", "overlay" (H, W, 4: RGBA), or a container's.
-        The table's texture is mip-mapped (it recedes to the horizon); container textures
-        are small enough for their size on screen (see ``assets``), which keeps llvmpipe fast."""
-        components = 4 if key == "overlay" else 3
-        image = np.ascontiguousarray(np.asarray(image)[..., :components], dtype=np.uint8)
-        # Albedo textures are sRGB (decoded to linear by the sampler), four bytes a texel
-        # (which llvmpipe samples faster than three); a video frame, new every frame, is
-        # shown as it is.
-        if key != "backdrop" and components == 3:
-            image = np.concatenate([image, np.full_like(image[..., :1], 255)], axis=-1)
-            components = 4
-        h, w = image.shape[:2]
-        if key == "table" and key in self._mipmapped and np.array_equal(self._mipmapped[key], image):
-            return  # mip-map generation is slow on llvmpipe: keep the one already built
-        tex = self.textures.get(key)
-        if tex is None or tex.size != (w, h):
-            if tex is not None:
-                tex.release()
-            srgb = GL_SRGB8_ALPHA8 if key != "backdrop" else None
-            tex = self.ctx.texture((w, h), components, alignment=1, internal_format=srgb)
-            tex.repeat_x = tex.repeat_y = key not in ("backdrop", "overlay")
-            self.textures[key] = tex
-        tex.write(image.tobytes())
-        if key == "table":
-            self._mipmapped[key] = image.copy()
-            tex.build_mipmaps()
-            tex.filter = (self.mgl.LINEAR_MIPMAP_NEAREST, self.mgl.LINEAR)
-        else:
-            tex.filter = (self.mgl.LINEAR, self.mgl.LINEAR)
+    def set_texture(self, kind: Texture, image: np.ndarray, name: str = "") -> None:
+        """Upload an (H, W, 3) uint8 image (top row first; the overlay's (H, W, 4) RGBA) as
+        the texture of ``kind`` (a container's: of container ``name``), stored and sampled
+        as :data:`pourgen.render.gpu.TEXTURE_POLICY` says for its kind."""
+        self.textures.upload(kind, image, name)
 
     def set_container(self, name: str, mesh: MeshData, texture: np.ndarray, visible_class: int,
                       tiles: tuple[float, float] = (2.0, 8.0), material: Material = SATIN) -> None:
@@ -289,9 +210,9 @@ class Renderer:
         wrapped ``tiles[0]`` times around the axis and ``tiles[1]`` times per metre of height."""
         if name in self.containers:
             self.containers[name].gpu.release()
-        gpu = _GpuMesh(self.ctx, self.progs)
+        gpu = GpuMesh(self.ctx, self.progs)
         gpu.upload(mesh)
-        self.set_texture(f"container:{name}", texture)
+        self.set_texture(Texture.CONTAINER, texture, name)
         if mesh.empty:
             lo = hi = np.zeros(3)
         else:
@@ -316,7 +237,7 @@ class Renderer:
 
     def set_table(self, texture: np.ndarray, material: Material) -> None:
         """The table top's texture (tiled every TABLE_TILE_M) and coat."""
-        self.set_texture("table", texture)
+        self.set_texture(Texture.TABLE, texture)
         self.table_material = material
         self.table_albedo = srgb_to_linear(texture).reshape(-1, 3).mean(axis=0)
 
@@ -353,14 +274,14 @@ class Renderer:
 
     def set_backdrop_image(self, image: np.ndarray) -> None:
         """Show a picture behind the scene: the current background-video frame, (H, W, 3) uint8."""
-        self.set_texture("backdrop", image)
-        self.backdrop_kind = "backdrop"
+        self.set_texture(Texture.BACKDROP, image)
+        self.backdrop_surface = Surface.BACKDROP
 
     def set_backdrop_overlay(self, overlay: np.ndarray) -> None:
         """Show the environment behind the scene, with the moving objects of ``overlay``
         (H, W, 4) uint8 RGBA (colour as albedo, alpha as coverage) in front of it."""
-        self.set_texture("overlay", overlay)
-        self.backdrop_kind = "backdrop_env"
+        self.set_texture(Texture.OVERLAY, overlay)
+        self.backdrop_surface = Surface.BACKDROP_ENV
 
     # ---- per-frame passes ------------------------------------------------------------
     @staticmethod
@@ -375,7 +296,7 @@ class Renderer:
         half_w = half_h * camera.width / camera.height
         model = camera.pose @ np.diag([half_w, half_h, 1.0, 1.0])
         model[:3, 3] = camera.pose[:3, 3] - distance_m * camera.pose[:3, 2]
-        tw, th = self.textures["overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"].size
+        tw, th = self.textures.get(BACKDROP_TEXTURES[self.backdrop_surface]).size
         # Cover the image with the video frame, cropping its longer side; rows top-down.
         aspect, video_aspect = camera.width / camera.height, tw / th
         crop_u, crop_v = min(1.0, aspect / video_aspect), min(1.0, video_aspect / aspect)
@@ -458,8 +379,8 @@ class Renderer:
         self.shadow_map.use(location=2)
         self._upload_sky(poses)
         contacts = lighting.contacts([(poses[n], c.corners, c.radius_m) for n, c in self.containers.items()])
-        for kind in shaders.OPAQUE_KINDS:
-            prog = self.progs[kind]
+        for surface in Surface:
+            prog = self.progs[surface]
             _set(prog, "u_view", view)
             _set(prog, "u_proj", proj)
             _set(prog, "u_eye_world", camera.pose[:3, 3])
@@ -472,20 +393,21 @@ class Renderer:
             _set_array(prog, "u_contact", contacts)
         # Front to back, so the depth test rejects hidden table and backdrop fragments early.
         if plain_liquid:
-            self._draw_opaque("table", self.liquid, "plain_liquid", np.eye(4), (1.0, 1.0), float(VISIBLE_LIQUID),
-                              material=MATT)
+            self._draw_opaque(Surface.TABLE, self.liquid, self.textures.get(Texture.PLAIN_LIQUID), np.eye(4),
+                              (1.0, 1.0), float(VISIBLE_LIQUID), material=MATT)
         for name, c in self.containers.items():
-            self._draw_opaque("container", c.gpu, f"container:{name}", poses[name], (c.tiles[0], -c.tiles[1]),
-                              float(c.visible_class), material=c.material)
+            self._draw_opaque(Surface.CONTAINER, c.gpu, self.textures.get(Texture.CONTAINER, name), poses[name],
+                              (c.tiles[0], -c.tiles[1]), float(c.visible_class), material=c.material)
         tile = 1.0 / TABLE_TILE_M
-        self._draw_opaque("table", self.table, "table", np.eye(4), (tile, tile), float(VISIBLE_NONE),
-                          material=self.table_material)
+        self._draw_opaque(Surface.TABLE, self.table, self.textures.get(Texture.TABLE), np.eye(4), (tile, tile),
+                          float(VISIBLE_NONE), material=self.table_material)
         # A video frame is a picture behind the scene; the environment is at infinity, so
         # its backdrop stands behind the whole table (near the far plane).
-        distance = ENV_BACKDROP_DISTANCE_M if self.backdrop_kind == "backdrop_env" else backdrop_distance_m
+        surface = self.backdrop_surface
+        distance = ENV_BACKDROP_DISTANCE_M if surface is Surface.BACKDROP_ENV else backdrop_distance_m
         model, scale, offset = self._backdrop_model(camera, distance)
-        texture = "overlay" if self.backdrop_kind == "backdrop_env" else "backdrop"
-        self._draw_opaque(self.backdrop_kind, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
+        texture = self.textures.get(BACKDROP_TEXTURES[surface])
+        self._draw_opaque(surface, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
 
     def _shadow_uniforms(self, prog, shadow: shadows.ShadowFrame) -> None:
         _set(prog, "u_light_matrix", shadow.to_map)
@@ -494,10 +416,10 @@ class Renderer:
         _set(prog, "u_shadow_radius", shadows.penumbra_px(self.env.key_spread_rad, shadow.texel_m))
         _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
 
-    def _draw_opaque(self, kind: str, gpu: _GpuMesh, texture: str, model, scale, cls: float,
+    def _draw_opaque(self, surface: Surface, gpu: GpuMesh, texture, model, scale, cls: float,
                      offset=(0.0, 0.0), material: Material = MATT) -> None:
-        prog = self.progs[kind]
-        self.textures[texture].use(location=0)
+        prog = self.progs[surface]
+        texture.use(location=0)
         _set(prog, "u_model", np.asarray(model, float))
         _set(prog, "u_tex_scale", np.asarray(scale, float))
         _set(prog, "u_tex_offset", np.asarray(offset, float))
@@ -505,7 +427,7 @@ class Renderer:
         _set(prog, "u_f0", float(material.f0))
         _set(prog, "u_roughness", float(material.roughness))
         _set(prog, "u_env_lod", lighting.env_lod(material.roughness, self.env.radiance.shape[1]))
-        gpu.draw(kind)
+        gpu.draw(surface)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
                        closed: bool) -> None:

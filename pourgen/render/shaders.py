@@ -7,6 +7,8 @@ flips y (and the front face is clockwise to match), so every target is stored to
 first, as images are, and reads back without a flip.
 """
 
+from enum import Enum
+
 _MESH_VS = """
 #version 330
 {defines}
@@ -230,14 +232,27 @@ void main() {
     o_labels = vec4(0.0, 0.0, 0.0, u_class / 255.0);
 }
 """
-OPAQUE_KINDS = ("container", "table", "backdrop", "backdrop_env")
 
 
-def opaque_fs(kind: str) -> str:
-    """The opaque fragment shader for surfaces of ``kind`` (one of :data:`OPAQUE_KINDS`)."""
-    if kind not in OPAQUE_KINDS:
-        raise ValueError(f"unknown opaque surface kind {kind!r}")
-    return _OPAQUE_FS.replace("{kind}", kind.upper()).replace("{lighting}", LIGHTING_GLSL)
+class Surface(Enum):
+    """The kinds of opaque surface, one program each (``SURFACE_<NAME>`` in :data:`_OPAQUE_FS`)."""
+
+    CONTAINER = "container"
+    TABLE = "table"
+    BACKDROP = "backdrop"          # a video frame, unlit
+    BACKDROP_ENV = "backdrop_env"  # the environment, with moving objects over it
+
+
+def opaque_fs(surface: Surface) -> str:
+    """The opaque fragment shader for surfaces of kind ``surface``."""
+    if not isinstance(surface, Surface):
+        raise TypeError(f"not an opaque surface kind: {surface!r}")
+    return _OPAQUE_FS.replace("{kind}", surface.name).replace("{lighting}", LIGHTING_GLSL)
+
+
+def opaque_vs(surface: Surface) -> str:
+    """The vertex shader of ``surface``: containers take their baked sky light per vertex."""
+    return CONTAINER_VS if surface is Surface.CONTAINER else MESH_VS
 
 
 # The shadow map of the key light: containers and liquid seen from the light

@@ -42,8 +42,9 @@ def two_cups_on_a_table(renderer) -> None:
     """Textured pourer and target cups and table, lit by a checker environment."""
     from pourgen.records import VISIBLE_POURER, VISIBLE_TARGET
     from pourgen.render.assets import srgb_to_linear
+    from pourgen.render.gpu import Texture
 
     renderer.set_container("pourer", cup(), checker(seed=1), VISIBLE_POURER)
     renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
-    renderer.set_texture("table", checker(seed=3))
+    renderer.set_texture(Texture.TABLE, checker(seed=3))
     renderer.set_environment_radiance("checker", srgb_to_linear(checker(32, seed=4)))
