@@ -25,26 +25,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from pourgen.errors import KIND_BY_WORKER_EXIT, NO_RETRY_KINDS
+from pourgen.errors import KIND_BY_WORKER_EXIT, NO_RETRY_KINDS, FailureKind
 from pourgen.pipeline.plan import Job, is_done
 
 
 @dataclass
 class Failure:
     """A job that did not complete: its error message, log, attempts, and the kind of
-    failure (:func:`pourgen.errors.failure_kind`, or "not-run" when a job it depends on
+    failure (:func:`pourgen.errors.failure_kind`, or NOT_RUN when a job it depends on
     failed)."""
 
     key: str
     error: str
     log: str | None
     attempts: int
-    kind: str = "error"
+    kind: FailureKind = FailureKind.ERROR
 
 
 @dataclass
 class Outcome:
-    done: list[str] = field(default_factory=list)
+    """The jobs of a run that did not complete, by key (the completed ones reached
+    ``on_done`` as they finished)."""
+
     failed: dict[str, Failure] = field(default_factory=dict)
 
 
@@ -106,7 +108,8 @@ class _Scheduler:
             bad = [d for d in job.deps if d in self.outcome.failed]
             if bad:
                 self.waiting.remove(key)
-                self.outcome.failed[key] = Failure(key, f"not run: {bad[0]} failed", None, 0, "not-run")
+                self.outcome.failed[key] = Failure(key, f"not run: {bad[0]} failed", None, 0,
+                                                    FailureKind.NOT_RUN)
             elif all(d in self.finished or d not in self.jobs for d in job.deps):
                 self.waiting.remove(key)
                 out.append(job)
@@ -114,11 +117,12 @@ class _Scheduler:
 
     def succeeded(self, job: Job) -> None:
         self.finished.add(job.key)
-        self.outcome.done.append(job.key)
 
-    def errored(self, job: Job, error: str, log: str | None, kind: str = "error") -> bool:
-        """Record a failed attempt of this kind; True when the job should be tried again
-        (never for a failure that a retry would repeat)."""
+    def errored(self, job: Job, error: str, log: str | None, kind: FailureKind | str = FailureKind.ERROR) -> bool:
+        """Record a failed attempt of this kind (a :class:`FailureKind` or its value, as a
+        result file holds it); True when the job should be tried again (never for a
+        failure that a retry would repeat)."""
+        kind = FailureKind(kind)
         n = self.attempts[job.key] = self.attempts.get(job.key, 0) + 1
         if kind not in NO_RETRY_KINDS and n <= self.retries:
             self.waiting.insert(0, job.key)
@@ -158,10 +162,10 @@ class LocalExecutor:
                     elif result and not result["ok"]:
                         sched.errored(job, result["message"], str(log), result["kind"])
                     else:  # no result: the worker crashed, was killed, or could not write it
-                        kind = KIND_BY_WORKER_EXIT.get(proc.returncode, "error")
+                        kind = KIND_BY_WORKER_EXIT.get(proc.returncode, FailureKind.ERROR)
                         if proc.returncode < 0:
                             why = f"worker killed by signal {-proc.returncode}"
-                        elif kind != "error":  # it knew the kind but could not write its result
+                        elif kind != FailureKind.ERROR:  # it knew the kind but could not write its result
                             why = f"{kind.replace('-', ' ')} (worker exit code {proc.returncode}, no result written)"
                         else:
                             why = f"worker exited with code {proc.returncode}"
@@ -216,7 +220,7 @@ class RayExecutor:
                 sched.succeeded(job)
                 on_done(job, time.perf_counter() - started)
             elif result["ok"]:
-                sched.errored(job, "task returned without a complete record", log, "error")
+                sched.errored(job, "task returned without a complete record", log, FailureKind.ERROR)
             else:
                 sched.errored(job, result["message"], log, result["kind"])
         return sched.outcome
@@ -242,7 +246,7 @@ class InlineExecutor:
                         on_done(job, time.perf_counter() - started)
                     else:
                         sched.errored(job, result["message"] or "no complete record", None,
-                                      result["kind"] or "error")
+                                      result["kind"] or FailureKind.ERROR)
         finally:
             for renderer in renderers.values():
                 renderer.release()

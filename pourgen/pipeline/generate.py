@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pourgen import __version__
 from pourgen.config import DatasetConfig, RenderConfig, from_mapping, to_dict
-from pourgen.errors import DiskFull, UserError
+from pourgen.errors import DiskFull, FailureKind, UserError
 from pourgen.pipeline.executors import Failure, make_executor
 from pourgen.pipeline.lock import DatasetLock
 from pourgen.pipeline.plan import Job, is_done, plan_jobs, plan_renders, sims_from_records
@@ -169,7 +169,7 @@ def _run_plan(dataset_dir: Path, jobs: list[Job], info: dict, executor: str, add
     try:
         write_json(dataset_dir / DATASET_NAME, _dataset_json(info, jobs, not summary.failed, final_counts))
     except DiskFull as exc:  # the earlier dataset.json (complete: false) stays; report the jobs first
-        summary.failed.append(Failure(DATASET_NAME, str(exc), None, 1, "disk-full"))
+        summary.failed.append(Failure(DATASET_NAME, str(exc), None, 1, FailureKind.DISK_FULL))
     summary.disk_bytes = _disk_bytes(dataset_dir)
     summary.wall_s = time.perf_counter() - start
     return summary

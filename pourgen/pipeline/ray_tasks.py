@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from pourgen.errors import StageUnavailable
+from pourgen.errors import FailureKind, StageUnavailable
 from pourgen.pipeline.plan import Job
 
 try:
@@ -63,9 +63,9 @@ def submit(dataset_dir: Path, job: Job, log: Path):
 
 def wait_one(refs: list) -> tuple[object, dict]:
     """The first finished task and its structured result; a task whose worker process was
-    lost (killed, out of memory) is a failure of kind "error" (retried)."""
+    lost (killed, out of memory) is a failure of kind ``FailureKind.ERROR`` (retried)."""
     (ref,), _ = ray.wait(refs, num_returns=1)
     try:
         return ref, ray.get(ref)
     except ray.exceptions.RayError as exc:
-        return ref, {"ok": False, "kind": "error", "message": f"{type(exc).__name__}: worker lost"}
+        return ref, {"ok": False, "kind": FailureKind.ERROR, "message": f"{type(exc).__name__}: worker lost"}

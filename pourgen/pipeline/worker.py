@@ -5,7 +5,7 @@ of failure (:func:`pourgen.errors.failure_kind`) and its one-line message.
 
 The exit code says the same (:data:`pourgen.errors.WORKER_EXIT`) for a person reading a
 log; the executor reads the result file. A worker that leaves no result crashed or was
-killed: a failure of kind "error" (retried: it may be transient).
+killed: a failure of kind ``FailureKind.ERROR`` (retried: it may be transient).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from pourgen.errors import WORKER_EXIT, disk_error, failure_kind
+from pourgen.errors import WORKER_EXIT, FailureKind, disk_error, failure_kind
 
 
 def run(dataset_dir: str | Path, job: dict[str, Any], renderers: dict | None = None) -> dict[str, Any]:
@@ -29,7 +29,7 @@ def run(dataset_dir: str | Path, job: dict[str, Any], renderers: dict | None = N
         run_job(dataset_dir, job, renderers)
     except Exception as exc:
         kind = failure_kind(exc)
-        if kind == "error":
+        if kind == FailureKind.ERROR:
             lines = str(exc).strip().splitlines()
             message = f"{type(exc).__name__}: {lines[-1] if lines else ''}".rstrip(": ")
             _log(traceback.format_exc())
@@ -62,7 +62,7 @@ def main() -> int:
         write_json(result_path, result)
     except Exception:  # the disk is full even for the result: the exit code still says why
         _log(traceback.format_exc())
-    return 0 if result["ok"] else WORKER_EXIT[result["kind"]]
+    return 0 if result["ok"] else WORKER_EXIT[FailureKind(result["kind"])]
 
 
 if __name__ == "__main__":
