@@ -1,6 +1,7 @@
 """The pourgen command line: one command per stage, each a thin wrapper over one library call.
 
-Bad input ends with a one-line ``pourgen: error: ...`` and exit code 2, never a traceback.
+Bad input ends with a one-line ``pourgen: error: ...`` and exit code 2, never a traceback;
+any other exception is a defect of pourgen: its traceback, then one line saying so, exit 1.
 Stage modules are imported inside their command, so ``pourgen --help`` needs none of
 taichi, GL, torch or ray.
 """
@@ -17,7 +18,7 @@ import click
 
 from pourgen import __version__
 from pourgen.config import DatasetConfig, RenderConfig, SimConfig
-from pourgen.errors import SimulationBlowUp, StageUnavailable, UserError
+from pourgen.errors import FailureKind, SimulationBlowUp, StageUnavailable, UserError
 
 # Which extra installs the third-party modules a stage needs.
 _EXTRAS = {"taichi": "sim", "skimage": "sim", "trimesh": "sim", "scipy": "sim", "moderngl": "render",
@@ -167,13 +168,13 @@ def _finish(summary) -> None:
     from pourgen.errors import DiskFull
 
     click.echo(summary.report())
-    by_kind: dict[str, list] = {}
+    by_kind: dict[FailureKind, list] = {}
     for f in summary.failed:
         by_kind.setdefault(f.kind, []).append(f)
-    if "disk-full" in by_kind:
-        raise DiskFull(f"disk full: {len(by_kind['disk-full'])} job(s) could not write; complete records "
-                       "are kept, free space and rerun to finish")
-    for kind, error in (("bad-input", UserError), ("blow-up", SimulationBlowUp)):
+    if FailureKind.DISK_FULL in by_kind:
+        raise DiskFull(f"disk full: {len(by_kind[FailureKind.DISK_FULL])} job(s) could not write; complete "
+                       "records are kept, free space and rerun to finish")
+    for kind, error in ((FailureKind.BAD_INPUT, UserError), (FailureKind.BLOW_UP, SimulationBlowUp)):
         if kind in by_kind:
             first = by_kind[kind][0]
             raise error(f"{len(by_kind[kind])} job(s) failed ({kind}), first {first.key}: {first.error}")
@@ -343,31 +344,45 @@ def preview(record, out_file) -> None:
     click.echo(f"wrote {written}")
 
 
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _report_bug(exc: Exception) -> None:
+    """A defect of pourgen: its traceback to stderr (the log), then the one line that says
+    it is a bug and what it was; exit code 1."""
+    import traceback
+
+    from pourgen.errors import CLI_EXIT
+
+    cause = exc.__cause__ if isinstance(exc, InternalError) and exc.__cause__ else exc
+    traceback.print_exception(cause)
+    what = str(exc) if isinstance(exc, InternalError) else f"{type(exc).__name__}: {exc}".rstrip(": ")
+    click.echo(f"pourgen: internal error (a bug in pourgen {__version__}, please report it): {_one_line(what)}",
+               err=True)
+    sys.exit(CLI_EXIT[FailureKind.ERROR])
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI. Bad input, a full disk and a blow-up are one line
     ``pourgen: error: ...`` with the exit code of their kind (:data:`pourgen.errors.CLI_EXIT`);
-    a defect of pourgen keeps its traceback, says it is a bug, and exits with 1."""
-    from pourgen.errors import CLI_EXIT, failure_kind
+    any other exception is a defect of pourgen: it keeps its traceback, says it is a bug,
+    and exits with 1."""
+    from pourgen.errors import CLI_EXIT, disk_error, failure_kind
 
     try:
         cli.main(args=argv, prog_name="pourgen", standalone_mode=False)
     except (UserError, SimulationBlowUp) as exc:
-        click.echo(f"pourgen: error: {' '.join(str(exc).split())}", err=True)
+        click.echo(f"pourgen: error: {_one_line(str(exc))}", err=True)
         sys.exit(CLI_EXIT[failure_kind(exc)])
-    except InternalError as exc:
-        import traceback
-
-        traceback.print_exception(exc.__cause__ or exc)
-        click.echo(f"pourgen: internal error (a bug in pourgen {__version__}, please report it): {exc}", err=True)
-        sys.exit(CLI_EXIT["error"])
     except click.exceptions.Exit as exc:
         sys.exit(exc.exit_code)
     except click.UsageError as exc:  # a bad option or argument: one line, with where to look
         where = f" (see pourgen {exc.ctx.command_path.removeprefix('pourgen').strip()} --help)" if exc.ctx else ""
-        click.echo(f"pourgen: error: {' '.join(exc.format_message().split())}{where}", err=True)
+        click.echo(f"pourgen: error: {_one_line(exc.format_message())}{where}", err=True)
         sys.exit(2)
     except click.ClickException as exc:
-        click.echo(f"pourgen: error: {' '.join(exc.format_message().split())}", err=True)
+        click.echo(f"pourgen: error: {_one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
@@ -375,6 +390,12 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("interrupted: rerun the same command to resume", err=True)
         sys.exit(130)
+    except Exception as exc:
+        if failure_kind(exc) == FailureKind.DISK_FULL:  # an OSError below the writers: the user's to fix
+            disk = disk_error(getattr(exc, "filename", None) or "a record", exc)
+            click.echo(f"pourgen: error: {_one_line(str(disk))}", err=True)
+            sys.exit(CLI_EXIT[FailureKind.DISK_FULL])
+        _report_bug(exc)
     sys.exit(0)
 
 

@@ -134,6 +134,44 @@ def test_a_broken_internal_import_is_reported_as_a_bug(tmp_path, monkeypatch, ca
         cli.stage("needs_ray", "anything")
 
 
+def test_any_unexpected_exception_is_reported_as_a_bug_with_its_traceback(tmp_path, monkeypatch, capsys):
+    """Not only a broken import: whatever a stage raises that is not a UserError or a
+    blow-up is a defect, its traceback first, then one line naming it, exit code 1."""
+    from pourgen import cli
+    from pourgen.pipeline import stats
+
+    def broken_stats(dataset_dir, thumbnails=None):
+        return {"frames": sum(e["frames"] for e in [{"frame": 1}])}  # a KeyError, as a typo would give
+
+    monkeypatch.setattr(stats, "dataset_stats", broken_stats)
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["dataset", "stats", str(tmp_path)])
+    assert exit_info.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[0] == "Traceback (most recent call last):" and any("broken_stats" in line for line in err), err
+    assert err[-1] == (f"pourgen: internal error (a bug in pourgen {cli.__version__}, please report it): "
+                       "KeyError: 'frames'")
+
+
+def test_a_full_disk_below_the_writers_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    """An OSError ENOSPC that no writer turned into DiskFull is still the user's to fix."""
+    import errno
+
+    from pourgen import cli
+    from pourgen.pipeline import stats
+
+    def full(dataset_dir, thumbnails=None):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "thumbnails.png"))
+
+    monkeypatch.setattr(stats, "dataset_stats", full)
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["dataset", "stats", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"pourgen: error: disk full while writing {tmp_path / 'thumbnails.png'}: free space and rerun "
+        "(complete records are kept)"]
+
+
 def test_blow_up_under_generate_is_one_line_exit_3(tmp_path, monkeypatch, capsys):
     """A simulation job that blows up ends `pourgen generate` with one line and exit 3."""
     from pourgen import cli
