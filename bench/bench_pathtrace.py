@@ -43,13 +43,14 @@ import numpy as np  # noqa: E402
 from results_io import record, results_path_from_args, skip  # noqa: E402
 
 from pourgen.records import VISIBLE_LIQUID  # noqa: E402
-from pourgen.render import assets  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
+from pourgen.render.environments import Environment, environment  # noqa: E402
 from pourgen.render.lighting import tone_map  # noqa: E402
 from pourgen.render.renderer import MATT, TABLE_HALF_SIZE_M, TABLE_TILE_M, LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
 from pourgen.render.sequence import TEXTURE_TILES  # noqa: E402
 from pourgen.render.synthetic import write_synthetic_simulation  # noqa: E402
+from pourgen.render.textures import container_texture, table_texture  # noqa: E402
 from pourgen.variants import VIEWPOINTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +111,7 @@ def _bitmap_texture(mi, image: np.ndarray, scale: tuple[float, float]) -> dict:
             "wrap_mode": "repeat", "to_uv": mi.ScalarTransform4f().scale([scale[0], scale[1], 1.0])}
 
 
-def mitsuba_scene(mi, tmp: Path, camera: Camera, env: assets.Environment, rotation_deg: float,
+def mitsuba_scene(mi, tmp: Path, camera: Camera, env: Environment, rotation_deg: float,
                   containers: dict[str, tuple], liquid, ior: float) -> dict:
     """The scene dict: our camera, the environment as an emitter (no other light), the
     containers (world meshes with our cylindrical texture coordinates), the table and the
@@ -140,7 +141,7 @@ def mitsuba_scene(mi, tmp: Path, camera: Camera, env: assets.Environment, rotati
         scene[name] = {"type": "ply", "filename": _write_ply(tmp / f"{name}.ply", world, mesh.faces, uv),
                        "face_normals": False,
                        "bsdf": {"type": "diffuse", "reflectance": _bitmap_texture(mi, texture, (tiles[0], -tiles[1]))}}
-    table_tex = assets.table_texture(TABLE)
+    table_tex = table_texture(TABLE)
     side = 2 * TABLE_HALF_SIZE_M
     corners = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float) * TABLE_HALF_SIZE_M
     table_ply = _write_ply(tmp / "table.ply", corners, np.array([[0, 1, 2], [0, 2, 3]]),
@@ -167,7 +168,7 @@ def main() -> None:
     args = parser.parse_args(rest)
     frames = [int(k) for k in args.frames.split(",")]
     mi, variant = import_mitsuba()
-    env = assets.environment(ENV)
+    env = environment(ENV)
     rows, per_frame = [], []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -179,9 +180,9 @@ def main() -> None:
         renderer = Renderer(WIDTH, HEIGHT)
         textures = {}
         for name, mesh in scene.containers.items():
-            textures[name] = assets.container_texture(name, TEXTURE)
+            textures[name] = container_texture(name, TEXTURE)
             renderer.set_container(name, mesh, textures[name], CONTAINER_CLASSES[name], TEXTURE_TILES, MATT)
-        renderer.set_table(assets.table_texture(TABLE), MATT)
+        renderer.set_table(table_texture(TABLE), MATT)
         renderer.set_environment(env)
         renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))  # the environment alone behind
         renderer.set_light(ROTATION_DEG)

@@ -26,7 +26,7 @@ import numpy as np  # noqa: E402
 from results_io import record, results_path_from_args  # noqa: E402
 
 from pourgen.liquids import LIQUIDS  # noqa: E402
-from pourgen.render import assets  # noqa: E402
+from pourgen.render import backdrop, environments, textures  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
 from pourgen.render.renderer import LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
@@ -43,7 +43,7 @@ def main() -> None:
         scene = SimulationScene(write_synthetic_simulation(Path(tmp) / "sim", frames=FRAMES))
         liquids = [scene.liquid(k) for k in range(FRAMES)]
         poses = [scene.frame_poses(k) for k in range(FRAMES)]
-        motion = assets.BackdropMotion(3)
+        motion = backdrop.BackdropMotion(3)
         backdrops = [motion.overlay(k) for k in range(FRAMES)]
         view = VIEWPOINTS[10]
         camera = Camera(WIDTH, HEIGHT, 49.1, orbit_pose(scene.look_at_m(), view.azimuth_deg, view.pitch_deg,
@@ -51,10 +51,10 @@ def main() -> None:
         backdrop_m = scene.backdrop_distance_m(view.distance_m)
         renderer = Renderer(WIDTH, HEIGHT)
         for name, mesh in scene.containers.items():
-            renderer.set_container(name, mesh, assets.container_texture(name, 1), CONTAINER_CLASSES[name],
-                                   TEXTURE_TILES, assets.container_material(1))
-        renderer.set_table(assets.table_texture(0), assets.TABLE_MATERIALS["wood"])
-        renderer.set_environment(assets.environment("city"))  # a sun: sharp shadows
+            renderer.set_container(name, mesh, textures.container_texture(name, 1), CONTAINER_CLASSES[name],
+                                   TEXTURE_TILES, textures.container_material(1))
+        renderer.set_table(textures.table_texture(0), textures.TABLE_MATERIALS["wood"])
+        renderer.set_environment(environments.environment("city"))  # a sun: sharp shadows
         shading = LiquidShading(1.33, 0.2)
         milk = LIQUIDS["milk"]
         turbid = LiquidShading(milk.ior, 0.2, True, milk.absorption_per_m, milk.scattering_per_m)

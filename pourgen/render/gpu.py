@@ -42,7 +42,7 @@ class TexturePolicy:
     mipmaps: bool = False
 
 
-# Container textures are small enough for their size on screen (see ``assets``), which
+# Container textures are small enough for their size on screen (see ``textures``), which
 # keeps llvmpipe fast without mip-maps; a video frame, new every frame, is shown as it is.
 TEXTURE_POLICY = {
     Texture.TABLE: TexturePolicy(channels=3, srgb=True, repeat=True, mipmaps=True),

@@ -107,7 +107,7 @@ def sky_irradiance(occlusion: Occlusion, directions: np.ndarray, rotation: np.nd
                    below_radiance: np.ndarray, albedo: float) -> np.ndarray:
     """Per-vertex irradiance (V, 3) of the environment without its main light, the
     container posed by ``rotation`` (3, 3, body -> world): the rest of ``env`` (an
-    ``assets.Environment``, turned by ``world_to_env``) above the table's plane,
+    ``environments.Environment``, turned by ``world_to_env``) above the table's plane,
     ``below_radiance`` (3,) below it, one bounce off the container's own walls of mean
     ``albedo``."""
     world = np.asarray(directions, float) @ np.asarray(rotation, float).T

@@ -28,13 +28,15 @@ import numpy as np
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_NONE, VISIBLE_POURER, VISIBLE_TARGET
 from pourgen.render import lighting, medium, occlusion, shaders, shadows
-from pourgen.render.assets import Environment, Material, srgb_to_linear
+from pourgen.render.assets import srgb_to_linear
 from pourgen.render.camera import FAR_M, Camera
+from pourgen.render.environments import Environment, environment_from_radiance
 from pourgen.render.gl import create_context
 from pourgen.render.gpu import GpuMesh, Texture, Textures
 from pourgen.render.lighting import rotation_z, tone_map
 from pourgen.render.meshes import MeshData, is_closed, signed_volume_m3
 from pourgen.render.shaders import Surface
+from pourgen.render.textures import Material
 
 TABLE_HALF_SIZE_M = 1.5
 TABLE_TILE_M = 0.3
@@ -262,8 +264,6 @@ class Renderer:
 
     def set_environment_radiance(self, name: str, radiance: np.ndarray) -> None:
         """:meth:`set_environment` from an equirectangular linear radiance map (H, W, 3)."""
-        from pourgen.render.assets import environment_from_radiance
-
         self.set_environment(environment_from_radiance(name, radiance))
 
     def set_light(self, rotation_deg: float = 0.0, exposure_gain: float = 1.0) -> None:

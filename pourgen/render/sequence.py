@@ -17,7 +17,9 @@ import numpy as np
 
 from pourgen.errors import disk_error
 from pourgen.records import LABEL_VALUES, prepare_record_dir, write_meta
-from pourgen.render import assets
+from pourgen.render import environments, textures
+from pourgen.render.assets import TABLES
+from pourgen.render.backdrop import VIDEO_FPS, BackdropMotion, background_video
 from pourgen.render.camera import Camera, orbit_pose
 from pourgen.render.renderer import FrameImages, LiquidShading, Renderer
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene
@@ -123,11 +125,11 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     renderer.clear_containers()
     for name, mesh in scene.containers.items():
         spec = variables.pourer_texture if name == "pourer" else variables.target_texture
-        renderer.set_container(name, mesh, assets.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES,
-                               assets.container_material(spec))
-    renderer.set_table(assets.table_texture(variables.table), assets.TABLE_MATERIALS[assets.TABLES[variables.table]])
-    renderer.set_environment(assets.environment(variables.environment))
-    video = assets.background_video(variables.background_video)
+        renderer.set_container(name, mesh, textures.texture_image(spec, name), CONTAINER_CLASSES[name], TEXTURE_TILES,
+                               textures.container_material(spec))
+    renderer.set_table(textures.table_texture(variables.table), textures.TABLE_MATERIALS[TABLES[variables.table]])
+    renderer.set_environment(environments.environment(variables.environment))
+    video = background_video(variables.background_video)
     shading = LiquidShading(variables.ior, variables.reflectivity, variables.highlights,
                             variables.absorption_per_m, variables.scattering_per_m)
     exposure = 2.0 ** variables.exposure_ev
@@ -137,8 +139,8 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
     def inputs(sim_frame: int):
         """The backdrop (motion overlay or video frame) and liquid mesh of a frame (read
         ahead on a thread)."""
-        video_frame = round(sim_frame * assets.VIDEO_FPS / scene.fps)  # the backdrop runs in real time
-        backdrop = video.overlay(video_frame) if isinstance(video, assets.BackdropMotion) else video.frame(video_frame)
+        video_frame = round(sim_frame * VIDEO_FPS / scene.fps)  # the backdrop runs in real time
+        backdrop = video.overlay(video_frame) if isinstance(video, BackdropMotion) else video.frame(video_frame)
         return backdrop, None if variables.negative else scene.liquid(sim_frame)
 
     preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
@@ -151,7 +153,7 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
             if k + 1 < len(sim_frames):
                 ahead = reader.submit(inputs, sim_frames[k + 1])
             t_s = sim_frame / scene.fps
-            if isinstance(video, assets.BackdropMotion):
+            if isinstance(video, BackdropMotion):
                 renderer.set_backdrop_overlay(backdrop)
                 renderer.set_light(variables.environment_rotation_deg + video.rotation_deg(t_s),
                                    exposure * video.gain(t_s))

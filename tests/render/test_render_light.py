@@ -10,10 +10,13 @@ import pytest
 from render_fixtures import checker, cup, translation
 
 from pourgen.records import VISIBLE_NONE, VISIBLE_TARGET
-from pourgen.render import assets
+from pourgen.render import environments
+from pourgen.render.assets import ENVIRONMENTS
+from pourgen.render.backdrop import BackdropMotion
 from pourgen.render.camera import Camera, look_at
 from pourgen.render.lighting import rotation_z, tone_map
 from pourgen.render.renderer import LiquidShading
+from pourgen.render.textures import Material
 
 W, H = 160, 120
 SUN_ELEVATION_DEG, SUN_AZIMUTH_DEG = 45.0, 30.0
@@ -21,7 +24,7 @@ SUN_ELEVATION_DEG, SUN_AZIMUTH_DEG = 45.0, 30.0
 
 def sunny_sky(h: int = 64) -> np.ndarray:
     """An equirectangular sky (H, 2H, 3): dim blue-grey all round, a small bright sun."""
-    d, _ = assets._directions(h, 2 * h)
+    d, _ = environments.map_directions(h, 2 * h)
     el, az = math.radians(SUN_ELEVATION_DEG), math.radians(SUN_AZIMUTH_DEG)
     sun = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     sky = np.empty((h, 2 * h, 3), np.float32)
@@ -43,7 +46,7 @@ def world_points(camera: Camera, depth_mm: np.ndarray) -> np.ndarray:
 def sunny(renderer):
     renderer.clear_containers()
     renderer.set_container("target", cup(0.04, 0.004, 0.09), checker(seed=2), VISIBLE_TARGET)
-    renderer.set_table(np.full((8, 8, 3), 180, np.uint8), assets.Material(0.0, 1.0))
+    renderer.set_table(np.full((8, 8, 3), 180, np.uint8), Material(0.0, 1.0))
     renderer.set_environment_radiance("sunny", sunny_sky())
     renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
     renderer.set_light()
@@ -52,7 +55,7 @@ def sunny(renderer):
 
 
 def test_key_light_is_found_in_the_sun():
-    env = assets.environment_from_radiance("sunny", sunny_sky())
+    env = environments.environment_from_radiance("sunny", sunny_sky())
     el = math.degrees(math.asin(env.key_dir[2]))
     az = math.degrees(math.atan2(env.key_dir[1], env.key_dir[0]))
     assert abs(el - SUN_ELEVATION_DEG) < 2.0 and abs(az - SUN_AZIMUTH_DEG) < 2.0
@@ -93,7 +96,7 @@ def test_backdrop_is_the_environment_in_the_camera_direction(renderer):
     """Behind the scene each pixel shows the environment's radiance in the direction of its
     viewing ray (tone-mapped): checked against a smooth map looked up in numpy."""
     renderer.clear_containers()
-    d, _ = assets._directions(64, 128)
+    d, _ = environments.map_directions(64, 128)
     smooth = (0.6 + 0.4 * d[..., [0, 1, 2]]).astype(np.float32)  # colour = direction: any mix-up shows
     renderer.set_environment_radiance("directions", smooth)
     renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
@@ -115,13 +118,13 @@ def test_backdrop_is_the_environment_in_the_camera_direction(renderer):
 def test_built_in_environments_and_motion():
     """The eight CC0 maps load (1024 x 512 radiance with a main light above the horizon);
     the backdrop motion differs from frame to frame and is the same for the same frame."""
-    for name in assets.ENVIRONMENTS:
-        env = assets.environment(name)
+    for name in ENVIRONMENTS:
+        env = environments.environment(name)
         assert env.radiance.shape == (512, 1024, 3) and env.radiance.dtype == np.float32
         assert env.key_dir[2] > 0.0 and env.key_rgb.sum() > 0.0 and env.exposure > 0.0
-    motion = assets.BackdropMotion(1)
+    motion = BackdropMotion(1)
     frames = [motion.overlay(k) for k in (0, 10, 20)]
     assert all(f.shape == (192, 256, 4) for f in frames)
     assert not np.array_equal(frames[0], frames[1]) and not np.array_equal(frames[1], frames[2])
-    assert np.array_equal(frames[1], assets.BackdropMotion(1).overlay(10))
+    assert np.array_equal(frames[1], BackdropMotion(1).overlay(10))
     assert motion.rotation_deg(2.0) != motion.rotation_deg(0.0) or motion.gain(2.0) != motion.gain(0.0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pourgen.render import lighting
-from pourgen.render.assets import environment_from_radiance
+from pourgen.render.environments import environment_from_radiance
 
 SKY_RADIANCE = 0.7
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 
 from pourgen.geometry.revolve import revolve
-from pourgen.render import assets, occlusion
+from pourgen.render import environments, occlusion
 from pourgen.render.meshes import mesh_from_arrays
 
 R_M, DEPTH_M, WALL_M = 0.04, 0.06, 0.004  # inner radius, depth of the cavity, wall and floor thickness
@@ -51,7 +51,7 @@ def test_uniform_sky_lights_the_inside_by_its_open_share_and_one_bounce(renderer
     mesh = open_cylinder()
     occ = occlusion.bake(renderer.ctx, renderer.progs["shadow"], mesh)
     radiance, albedo = 0.7, 0.5
-    env = assets.environment_from_radiance("grey", np.full((32, 64, 3), radiance, np.float32))
+    env = environments.environment_from_radiance("grey", np.full((32, 64, 3), radiance, np.float32))
     env = dataclasses.replace(env, sky_cells=np.full_like(env.sky_cells, radiance))  # the rest alone, uniform
     dirs = occlusion.sphere_directions()
     tilt = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # lying on its side: no matter
