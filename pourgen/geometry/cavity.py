@@ -5,7 +5,11 @@ check the closed-form cavities of the procedural containers. A free cell belongs
 the cavity when, standing upright, water there could not drain: the cell is not
 connected to the outside through free cells at its own height or lower. This is exact
 for a spout or a hole in the wall (the cavity ends at its lowest opening) and leaves
-out the gap between a mug and its handle.
+out the gap between a mug and its handle, which a convex hull (or the mesh capped at
+its rim) would count. A hollow sealed inside the solid (a double wall, a closed
+bottle) traps water too but cannot be filled or poured from: cells not connected to
+the air around through free cells at any height are left out of the cavity and
+counted apart (``sealed_m3``).
 """
 
 from __future__ import annotations
@@ -71,27 +75,54 @@ def trapped_cells(solid: np.ndarray) -> np.ndarray:
 
     solid: (nx, ny, nz) bool with at least one free layer on every side and below the
     object. A free cell at layer k is trapped when it is not 6-connected to the sides or
-    bottom through free cells of layers 0..k.
+    bottom through free cells of layers 0..k. Layers are taken bottom up: each layer's
+    4-connected pieces join the pieces below they touch (union-find), a group drains
+    when any piece of it touches the sides or lies in the bottom layer, and a layer's
+    cells are trapped when their group does not drain by then: one 2D labelling a layer
+    instead of a 3D one of all the layers below.
     """
     nx, ny, nz = solid.shape
     free = ~solid
     trapped = np.zeros_like(solid)
+    parent: list[int] = [0]  # piece ids from 1 (0: solid); parent[i] == i at a group's root
+    drains: list[bool] = [False]
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    below = np.zeros((nx, ny), dtype=np.int64)
     for k in range(nz):
-        if free[:, :, k].all():
-            continue
-        labels, _ = ndimage.label(free[:, :, : k + 1])
-        border = np.concatenate(
-            [
-                labels[0].ravel(),
-                labels[-1].ravel(),
-                labels[:, 0].ravel(),
-                labels[:, -1].ravel(),
-                labels[:, :, 0].ravel(),
-            ]
-        )
-        outside = np.isin(labels[:, :, k], np.unique(border[border > 0]))
-        trapped[:, :, k] = free[:, :, k] & ~outside
+        labels, n = ndimage.label(free[:, :, k])
+        first = len(parent)
+        ids = np.where(labels > 0, labels + (first - 1), 0)
+        sides = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        touching = np.zeros(n + 1, dtype=bool)
+        touching[sides] = True
+        parent.extend(range(first, first + n))
+        drains.extend(bool(k == 0 or t) for t in touching[1:])
+        both = (ids > 0) & (below > 0)
+        span = len(parent)  # every id is below it: a pair as one integer, deduplicated
+        for pair in np.unique(ids[both] * span + below[both]).tolist():
+            ra, rb = root(pair // span), root(pair % span)
+            if ra != rb:
+                parent[rb] = ra
+                drains[ra] = drains[ra] or drains[rb]
+        out = np.array([False] + [drains[root(i)] for i in range(first, first + n)])
+        trapped[:, :, k] = free[:, :, k] & ~out[labels]
+        below = ids
     return trapped
+
+
+def open_cells(free: np.ndarray) -> np.ndarray:
+    """Free cells 6-connected through free cells to a face of the grid (any height):
+    the air around and every hollow with a way out. free: (nx, ny, nz) bool."""
+    labels, _ = ndimage.label(free)
+    faces = np.concatenate([labels[0].ravel(), labels[-1].ravel(), labels[:, 0].ravel(),
+                            labels[:, -1].ravel(), labels[:, :, 0].ravel(), labels[:, :, -1].ravel()])
+    return np.isin(labels, np.unique(faces[faces > 0]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,22 +130,40 @@ class VoxelCavity:
     """A cavity as a boolean grid in the container's body frame.
 
     mask: (nx, ny, nz) bool; cell (i, j, k) spans origin_m + [index, index + 1) * pitch_m.
+    sealed_m3: volume of the hollows closed inside the solid, left out of ``mask``.
     Volumes in m^3, heights in metres (body frame).
     """
 
     origin_m: np.ndarray
     pitch_m: float
     mask: np.ndarray
+    sealed_m3: float = 0.0
 
     @classmethod
     def from_mesh(cls, mesh: trimesh.Trimesh, cells_longest: int = 96) -> VoxelCavity:
-        """Voxelise a closed mesh (body frame, z up) and keep the trapped free cells."""
+        """Voxelise a closed mesh (body frame, z up) and keep the trapped free cells open
+        to the air. In x and y the grid is symmetric about the mesh's bounding-box centre,
+        so that a mirror-symmetric container's cavity is as symmetric as its mesh."""
         lo, hi = mesh.bounds
         pitch = float((hi - lo).max()) / cells_longest
-        origin = lo - np.array([2.0, 2.0, 2.0]) * pitch
-        shape = tuple(int(n) for n in np.ceil((hi - origin) / pitch + [2.0, 2.0, 1.0]))
+        half = np.ceil(0.5 * (hi[:2] - lo[:2]) / pitch) + 2.0  # cells each side of the centre
+        origin = np.append(0.5 * (lo[:2] + hi[:2]) - half * pitch, lo[2] - 2.0 * pitch)
+        nz = int(np.ceil((hi[2] - origin[2]) / pitch + 1.0))
+        shape = (int(2 * half[0]), int(2 * half[1]), nz)
         solid = solid_voxels(mesh, origin, pitch, shape)
-        return cls(origin_m=origin, pitch_m=pitch, mask=trapped_cells(solid))
+        trapped = trapped_cells(solid)
+        reachable = open_cells(~solid)
+        return cls(origin_m=origin, pitch_m=pitch, mask=trapped & reachable,
+                   sealed_m3=float(np.count_nonzero(trapped & ~reachable)) * pitch**3)
+
+    def opening_centre_m(self) -> np.ndarray:
+        """(2,) x, y of the centroid of the cavity's top layer (body frame, m): the middle
+        of where liquid comes in and goes out."""
+        k = np.nonzero(self.mask.any(axis=(0, 1)))[0]
+        if not len(k):
+            return np.zeros(2)
+        i, j = np.nonzero(self.mask[:, :, k[-1]])
+        return self.origin_m[:2] + (np.array([i.mean(), j.mean()]) + 0.5) * self.pitch_m
 
     def _layer_volumes(self) -> np.ndarray:
         return self.mask.sum(axis=(0, 1)).astype(np.float64) * self.pitch_m**3
