@@ -124,6 +124,10 @@ def _liquid_names() -> tuple[str, ...]:
 _LIQUID_NAMES = _liquid_names()
 
 
+#: the [sim] keys that name a mesh file (taken relative to the config file, as ``from``)
+_SIM_MESH_KEYS = ("pourer_mesh", "target_mesh")
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """How to simulate a pour (SI units)."""
@@ -146,9 +150,26 @@ class SimConfig:
     parcel_stream: bool = setting(False, doc="with parcels, liquid in the open air (outside the containers, "
                                   "off the walls and the table) leaves the grid as parcels too "
                                   "(pourgen.sim.parcels, the stream rule; docs/pours.md has what it does)")
+    # a user's own containers (pourgen.geometry.load_container; docs/pours.md, "Own meshes")
+    pourer_mesh: str = setting("", doc="pour from this mesh file (OBJ, PLY, GLB/glTF, STL) instead of each "
+                               "variant's pourer: a closed solid, z up, opening up, pouring toward +x "
+                               "(relative to the config file; '': the built-in)")
+    target_mesh: str = setting("", doc="pour into this mesh file instead of each variant's target "
+                               "(as pourer_mesh)")
+    pourer_mesh_scale: float = setting(1.0, doc="metres per unit of pourer_mesh (0.001: a file in "
+                                       "millimetres)", lo=0.0, lo_open=True)
+    target_mesh_scale: float = setting(1.0, doc="metres per unit of target_mesh", lo=0.0, lo_open=True)
 
     def __post_init__(self) -> None:
         _check(self, "sim")
+        from pourgen.mesh_file import MESH_SUFFIXES
+
+        for key in _SIM_MESH_KEYS:
+            path = getattr(self, key)
+            if path and Path(path).suffix.lower() not in MESH_SUFFIXES:
+                raise UserError(f"sim.{key} = {path!r}: expected a mesh file ({', '.join(MESH_SUFFIXES)})")
+            if path and self.from_dataset:
+                raise UserError(f"sim.{key} makes new pours: it does not go with sim.from (another dataset's)")
         sigma = self.surface_tension_n_m
         if sigma < 0.0 and sigma != -1.0:
             raise UserError(f"sim.surface_tension_n_m = {sigma!r}: give a value >= 0 N/m, or -1 for the liquid's")
@@ -342,13 +363,14 @@ def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]
 
 
 def _anchor_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
-    """``data`` (a config mapping) with its relative paths (``sim.from``, render
-    variables' files) taken relative to ``base`` (a config file's folder; the current
+    """``data`` (a config mapping) with its relative paths (``sim.from``, the mesh files,
+    render variables' files) taken relative to ``base`` (a config file's folder; the current
     folder for ``--set`` values), so that dataset.json and meta.json hold whole paths."""
     sim, render = data.get("sim"), data.get("render")
-    if isinstance(sim, dict) and isinstance(sim.get("from"), str) and sim["from"]:
-        sim = {**sim, "from": os.path.abspath(base / Path(sim["from"]).expanduser())}
-        data = {**data, "sim": sim}
+    for key in ("from", *_SIM_MESH_KEYS):
+        if isinstance(sim, dict) and isinstance(sim.get(key), str) and sim[key]:
+            sim = {**sim, key: os.path.abspath(base / Path(sim[key]).expanduser())}
+            data = {**data, "sim": sim}
     if isinstance(render, dict):
         from pourgen.render.variables import VARIABLES, anchor_paths
 

@@ -19,6 +19,9 @@ from typing import Any
 
 from pourgen.errors import UserError
 
+#: the mesh files a container may be given as (trimesh reads them all)
+MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl")
+
 
 def _folder_files(folder: Path) -> Any:
     """A trimesh resolver that reads the files a mesh names from ``folder`` only."""
@@ -59,3 +62,11 @@ def load_mesh(path: Path, file_type: str | None = None, **kwargs: Any) -> Any:
     data = path.read_bytes()
     kind = (file_type or path.suffix.lstrip(".")).lower()
     return trimesh.load(io.BytesIO(data), file_type=kind, resolver=_folder_files(path.parent), **kwargs)
+
+
+def file_sha256(path: Path) -> str:
+    """The hex SHA-256 of the file's bytes: names a user's mesh in a record, so that a
+    file changed in place is not taken for the one simulated."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

@@ -8,7 +8,9 @@ pourer about a horizontal axis at its lip, in degrees against seconds.
 from __future__ import annotations
 
 import itertools
+import re
 from dataclasses import asdict, dataclass
+from pathlib import PurePath
 
 from pourgen.errors import UserError
 
@@ -65,6 +67,25 @@ class Variant:
 
 def variant_id(pourer: str, target: str, fill: float, trajectory: str) -> str:
     return f"{pourer}-{target}-f{round(fill * 100):02d}-{trajectory}"
+
+
+def container_name(source: str) -> str:
+    """A container's name in sim ids: a built-in's own (``cup``), or a mesh file's stem
+    with every character but letters, digits, ``_``, ``.`` and ``-`` made ``_``
+    (``My Cup.obj`` -> ``My_Cup``). A pure function of the text: no file is read."""
+    if source in POURERS + TARGETS:
+        return source
+    stem = PurePath(source).stem
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", stem).strip(".") or "mesh"
+
+
+def pour_id(variant: Variant, pourer: str = "", target: str = "") -> str:
+    """The sim id of ``variant`` poured from ``pourer`` into ``target`` (mesh files or
+    built-ins; "": the variant's own), as :func:`pourgen.sim.pour.simulate_variant` names
+    its record: ``cup-bowl-f60-slow`` with a mesh ``jug.obj`` as the pourer is
+    ``jug-bowl-f60-slow``."""
+    return variant_id(container_name(pourer or variant.pourer), container_name(target or variant.target),
+                      variant.fill, variant.trajectory)
 
 
 VARIANTS: tuple[Variant, ...] = tuple(

@@ -14,6 +14,7 @@ coarsest grid preset (6.4 mm), which they must be to hold water when tilted (see
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Union
@@ -24,12 +25,12 @@ import trimesh
 from pourgen.errors import UserError
 from pourgen.geometry.cavity import VoxelCavity
 from pourgen.geometry.revolve import RevolvedCavity, lip_arc, revolve
-from pourgen.mesh_file import load_mesh
+from pourgen.mesh_file import MESH_SUFFIXES, load_mesh
+from pourgen.variants import container_name
 
 Cavity = Union[RevolvedCavity, VoxelCavity]
 
 ROLES = ("pourer", "target")
-MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl")
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,32 +229,59 @@ BUILDERS = {
 }
 
 
+#: the extent (m) a container's mesh may have: a smaller one is a few cells of the coarse
+#: grids, a larger one puts a pour scene past the solver's grid (the largest built-in
+#: scene, the bottle over the fruit bowl, is 0.44 m by 0.58 m)
+MESH_SIZE_M = (0.02, 0.6)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def _load_mesh_file(path: Path, scale: float) -> trimesh.Trimesh:
+    """The closed mesh of ``path`` in metres, z up, standing on z = 0, centred on its
+    bounding box in x and y; a UserError saying why it cannot be a container."""
     try:
         loaded = load_mesh(path, force="mesh", process=True)
-    except Exception as exc:  # trimesh raises many types for unreadable files
-        raise UserError(f"cannot read mesh {path}: {exc}") from exc
+    except Exception as exc:  # trimesh raises many types for unreadable files (and ours, files named outside)
+        raise UserError(f"cannot read mesh {path}: {_first_line(exc)}") from exc
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise UserError(f"mesh file {path} holds no triangles")
+        raise UserError(f"cannot read mesh {path}: it holds no triangles")
     mesh = loaded.copy()
     if path.suffix.lower() in (".glb", ".gltf"):  # glTF is y-up; ours is z-up
         mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
     mesh.apply_scale(scale)
     if not mesh.is_watertight:
-        trimesh.repair.fill_holes(mesh)
+        trimesh.repair.fill_holes(mesh)  # (closes only holes of one triangle or quad)
     if not mesh.is_watertight:
-        raise UserError(f"mesh {path} is not watertight (closed): close its holes, a wall needs thickness")
+        raise UserError(f"mesh {path} is not watertight: a container is a closed solid whose walls have a "
+                        "thickness (an open sheet of faces holds no liquid); close its holes")
     if mesh.volume < 0:
         mesh.invert()
     lo, hi = mesh.bounds
     size = float((hi - lo).max())
-    if not 0.02 <= size <= 0.6:
-        raise UserError(
-            f"mesh {path} is {size:.4g} m across after scale {scale}: containers must be 0.02-0.6 m "
-            "(the file must be in metres, or pass a scale)"
-        )
+    if size > MESH_SIZE_M[1]:
+        raise UserError(f"mesh {path} is {size:.4g} m across at scale {scale:g}: too big for the pour's domain "
+                        f"(containers are at most {MESH_SIZE_M[1]:g} m; a file in millimetres takes scale 0.001)")
+    if size < MESH_SIZE_M[0]:
+        raise UserError(f"mesh {path} is {size:.4g} m across at scale {scale:g}: too small for the grid "
+                        f"(containers are at least {MESH_SIZE_M[0]:g} m; the file must be in metres times the scale)")
     mesh.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     return mesh
+
+
+def _cavity_of(mesh: trimesh.Trimesh, path: Path) -> VoxelCavity:
+    """The user mesh's cavity (:class:`VoxelCavity`), or a UserError when it holds no pour."""
+    cavity = VoxelCavity.from_mesh(mesh)
+    if cavity.volume_m3 > 0.0:
+        return cavity
+    if cavity.sealed_m3 > 0.0:
+        raise UserError(f"mesh {path} is a closed body: its hollow ({cavity.sealed_m3 * 1e6:.3g} mL) has no "
+                        "opening at the top, so it cannot be filled or poured from")
+    raise UserError(f"mesh {path} holds no liquid standing upright: no opening at its top leads into a hollow "
+                    "(a solid, or a hollow that drains out below); a container's opening points up (+z, glTF's +y)")
 
 
 def _lip_of(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -268,8 +296,13 @@ def load_container(path_or_name: str | Path, role: str, scale: float = 1.0) -> C
     """A container for ``role`` ("pourer" or "target").
 
     path_or_name: a built-in kind (cup, bottle, mug, bowl, dog-dish, fruit-bowl) or a mesh
-    file (OBJ, PLY, GLB/glTF, STL), closed, z up (glTF's y up is turned), opening at the
-    top, in metres times ``scale``; it is re-centred on its base and pours toward +x.
+    file (OBJ, PLY, GLB/glTF, STL). A mesh file is a closed solid whose walls have a
+    thickness, in metres times ``scale``, z up (glTF's y up is turned), its opening up and
+    the side it pours over toward +x (a handle toward -x). It is stood on z = 0 and moved
+    in x and y so that the middle of its opening is at the origin (the built-ins' base
+    centre); its cavity is found by voxels (:mod:`pourgen.geometry.cavity`). ``scale``
+    is ignored for a built-in. Its ``kind`` (the name in sim ids) is
+    :func:`pourgen.variants.container_name` of ``path_or_name``.
     """
     if role not in ROLES:
         raise UserError(f"container role {role!r}: one of {', '.join(ROLES)}")
@@ -287,7 +320,8 @@ def load_container(path_or_name: str | Path, role: str, scale: float = 1.0) -> C
     if not scale > 0:
         raise UserError(f"mesh scale {scale} must be > 0")
     mesh = _load_mesh_file(path, scale)
-    cavity = VoxelCavity.from_mesh(mesh)
-    if cavity.volume_m3 <= 0.0:
-        raise UserError(f"mesh {path} holds no liquid standing upright (no cavity open at the top)")
-    return Container(role=role, kind=path.stem, mesh=mesh, cavity=cavity, lip_m=_lip_of(mesh))
+    cavity = _cavity_of(mesh, path)
+    shift = np.append(-cavity.opening_centre_m(), 0.0)
+    mesh.apply_translation(shift)
+    cavity = dataclasses.replace(cavity, origin_m=cavity.origin_m + shift)
+    return Container(role=role, kind=container_name(name), mesh=mesh, cavity=cavity, lip_m=_lip_of(mesh))

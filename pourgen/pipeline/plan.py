@@ -1,6 +1,8 @@
 """The plan: every job a dataset implies, derived deterministically from its config.
 
-A simulation job per variant, or none when ``[sim] from`` takes the simulations of an
+A simulation job per variant (its record named by :func:`pourgen.variants.pour_id`, after
+the containers that ``[sim] pourer_mesh`` and ``target_mesh`` put in; those meshes are
+checked here, before any job), or none when ``[sim] from`` takes the simulations of an
 existing dataset; a render job per sequence, depending on its simulation's job (if any).
 ``pourgen render SIM...`` plans its render jobs with the same :func:`plan_renders`, so a
 sequence has the same id, negative flag, seed and files whichever command made it.
@@ -16,10 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pourgen.config import DatasetConfig, RenderConfig, to_dict
+from pourgen.config import DatasetConfig, RenderConfig, SimConfig, to_dict
 from pourgen.errors import UserError
 from pourgen.rng import derive_seed, generator
-from pourgen.variants import select_variants
+from pourgen.variants import pour_id, select_variants
 
 
 @dataclass(frozen=True)
@@ -60,17 +62,38 @@ def plan_jobs(config: DatasetConfig) -> list[Job]:
     if sim.from_dataset:
         return plan_renders(config.seed, config.render, sims_from_dataset(Path(sim.from_dataset), config.variants))
     gpu = 1.0 if sim.arch in ("cuda", "vulkan") else 0.0
+    check_own_meshes(sim)
     jobs: list[Job] = []
     sources: list[SimSource] = []
     for variant in select_variants(config.variants):
-        sim_key = f"simulate:{variant.id}"
+        sim_id = pour_id(variant, sim.pourer_mesh, sim.target_mesh)
+        if any(s.sim_id == sim_id for s in sources):
+            continue  # variants that differ only in a container the mesh replaces: one pour
+        sim_key = f"simulate:{sim_id}"
         jobs.append(Job(
-            key=sim_key, kind="simulate", record=f"sims/{variant.id}",
+            key=sim_key, kind="simulate", record=f"sims/{sim_id}",
             params={"variant_id": variant.id, "config": to_dict(sim), "seed": config.seed},
             num_gpus=gpu,
         ))
-        sources.append(SimSource(variant.id, f"sims/{variant.id}", sim_key))
+        sources.append(SimSource(sim_id, f"sims/{sim_id}", sim_key))
     return jobs + plan_renders(config.seed, config.render, sources)
+
+
+def check_own_meshes(sim: SimConfig) -> None:
+    """A UserError now, before any job, when ``sim.pourer_mesh`` or ``sim.target_mesh``
+    cannot be a container (missing, unreadable, not watertight, no opening, too big):
+    each is loaded once as every simulation job will load it (reading only)."""
+    if not (sim.pourer_mesh or sim.target_mesh):
+        return
+    from pourgen.geometry import load_container
+
+    for role, path, scale in (("pourer", sim.pourer_mesh, sim.pourer_mesh_scale),
+                              ("target", sim.target_mesh, sim.target_mesh_scale)):
+        if path:
+            try:
+                load_container(path, role, scale)
+            except UserError as exc:
+                raise UserError(f"sim.{role}_mesh: {exc}") from None
 
 
 def plan_renders(seed: int, render: RenderConfig, sims: list[SimSource]) -> list[Job]:

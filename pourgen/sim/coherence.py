@@ -194,7 +194,7 @@ def record_coherence(record_dir: Path) -> dict:
     poses = rec.poses()
     bodies = []
     for name in ("pourer", "target"):
-        c = load_container(meta["variant"][f"{name}_source"], name)
+        c = load_container(meta["variant"][f"{name}_source"], name, meta["variant"].get(f"{name}_scale", 1.0))
         body = Body.from_meshes(c.cavity, grown_mesh(c.mesh, float(meta["wall_margin_m"]), dx / 4.0))
         bodies.append((body, [np.array(p) for p in poses[name]]))
     per_frame = liquid_coherence([rec.liquid_path(k) for k in range(rec.frames)], bodies, SPILL_LAYER_CELLS * dx)

@@ -65,6 +65,9 @@ TABLE_RADIUS_M = 100.0
 #: the cup's inside is 64 mm across: presets are named by how many cells span it
 CUP_INNER_DIAMETER_M = 0.064
 POSE_UPDATE_CELLS = 0.25
+#: the most cells a pour's grid may have: 10x the largest built-in scene at the paper
+#: preset (6.4 M cells, the bottle over the fruit bowl)
+MAX_GRID_CELLS = 2**26
 #: config keys that do not change a record's bytes (the backend: "auto" and "cpu" may
 #: name the same one; it is recorded in meta.json's "arch" as it was run)
 NOT_PHYSICS = ("checkpoint_every", "arch", "from")
@@ -187,6 +190,12 @@ class _Run:
         from pourgen.sim.solver import FreeSurfaceLBM
 
         fps = config.fps
+        cells = math.prod(scene.shape)
+        if cells > MAX_GRID_CELLS:
+            raise UserError(f"{scene.pourer.kind} over {scene.target.kind} at preset {preset.name!r} needs a grid of "
+                            f"{'x'.join(map(str, scene.shape))} cells, over the {MAX_GRID_CELLS / 1e6:.0f} M a pour "
+                            "may have: the meshes are too big for the domain (a smaller sim.*_mesh_scale, or a "
+                            "coarser preset)")
         self.scene, self.preset, self.fps = scene, preset, fps
         liquid = config.liquid_properties()
         self.liquid = liquid
@@ -214,6 +223,10 @@ class _Run:
         upright.apply_transform(scene.pourer_pose(0.0))
         solid = solid_voxels(upright, lo, dx, scene.shape)
         liquid, self.fill_level_z_m = scene.initial_liquid(solid)
+        if not liquid.any():
+            raise UserError(f"{scene.pourer.kind} filled to {scene.fill_fraction:.0%} holds no whole cell of "
+                            f"{dx * 1e3:.3g} mm at preset {preset.name!r}: its cavity is too small for this "
+                            "grid (a finer preset, or the mesh scaled up)")
         s.add_liquid_mask(liquid)
         self.solver = s
         self.pourer_solid = pourer_solid
@@ -296,13 +309,14 @@ class _Run:
 @dataclass(frozen=True)
 class _Pour:
     """What to simulate, resolved from a variant id and a config: the containers (built-in
-    or loaded from mesh files), the sim id naming them, the grid preset and the frames."""
+    or loaded from mesh files), where each came from (``sources``: meta.json's
+    ``variant.<role>_source``, and for a mesh file its ``_scale`` and ``_sha256``), the sim
+    id naming them, the grid preset and the frames."""
 
     variant: Any
     pourer: Container
     target: Container
-    pourer_source: str
-    target_source: str
+    sources: dict[str, Any]
     sim_id: str
     preset: Preset
     frames: int
@@ -310,20 +324,34 @@ class _Pour:
 
     @property
     def variant_meta(self) -> dict[str, Any]:
-        return dict(self.variant.as_dict(), pourer=self.pourer.kind, target=self.target.kind,
-                    pourer_source=self.pourer_source, target_source=self.target_source)
+        return dict(self.variant.as_dict(), pourer=self.pourer.kind, target=self.target.kind, **self.sources)
+
+
+def _load_role(role: str, source: str, scale: float) -> tuple[Container, dict[str, Any]]:
+    """The container of ``role`` from ``source`` (a built-in or a mesh file at ``scale``)
+    and what names it in meta.json: a mesh file by its path, scale and bytes' SHA-256 (a
+    record of the same path with other bytes is not the same pour; the record keeps the
+    mesh itself in containers/, so rendering it never needs the file)."""
+    from pourgen.geometry import BUILDERS, load_container
+    from pourgen.mesh_file import file_sha256
+
+    container = load_container(source, role, scale)
+    if source in BUILDERS:
+        return container, {f"{role}_source": source}
+    return container, {f"{role}_source": source, f"{role}_scale": scale, f"{role}_sha256": file_sha256(Path(source))}
 
 
 def _resolve(variant_id: str, config: SimConfig, preset: Preset | None, pourer: str | None,
              target: str | None) -> _Pour:
-    """The pour ``variant_id`` under ``config``; UserErrors for unknown ids or meshes."""
-    from pourgen.geometry import load_container
-
+    """The pour ``variant_id`` under ``config``: its pourer ``pourer``, else
+    ``config.pourer_mesh``, else the variant's (the target alike); UserErrors for unknown
+    ids or meshes."""
     variant = get_variant(variant_id)
-    pourer_source, target_source = str(pourer or variant.pourer), str(target or variant.target)
-    pourer_c = load_container(pourer_source, "pourer")
-    target_c = load_container(target_source, "target")
-    return _Pour(variant, pourer_c, target_c, pourer_source, target_source,
+    pourer_c, pourer_meta = _load_role("pourer", str(pourer or config.pourer_mesh or variant.pourer),
+                                       config.pourer_mesh_scale)
+    target_c, target_meta = _load_role("target", str(target or config.target_mesh or variant.target),
+                                       config.target_mesh_scale)
+    return _Pour(variant, pourer_c, target_c, {**pourer_meta, **target_meta},
                  sim_id=make_variant_id(pourer_c.kind, target_c.kind, variant.fill, variant.trajectory),
                  preset=preset or get_preset(config.preset),
                  frames=max(1, round(config.duration_s * config.fps)), fps=config.fps)
@@ -490,8 +518,10 @@ def _parcel_summary(rows: list, flight_share: np.ndarray, capacity: int) -> dict
 
 
 #: config keys added since records began, at the value that gives what records made before
-#: them did: water (its surface tension written out, mended below) and no parcels
-_BEFORE_KEYS = {"liquid": DEFAULT_LIQUID, "parcel_capacity": 0, "parcel_stream": False}
+#: them did: water (its surface tension written out, mended below), no parcels, the
+#: variants' own containers
+_BEFORE_KEYS = {"liquid": DEFAULT_LIQUID, "parcel_capacity": 0, "parcel_stream": False,
+                "pourer_mesh": "", "target_mesh": "", "pourer_mesh_scale": 1.0, "target_mesh_scale": 1.0}
 
 
 def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) -> None:
@@ -502,7 +532,7 @@ def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) 
 
     meta = read_meta(record_dir)
     asked = {"preset_settings": asdict(pour.preset), "frames": pour.frames, "fps": pour.fps,
-             "variant.pourer_source": pour.pourer_source, "variant.target_source": pour.target_source}
+             **{f"variant.{k}": v for k, v in pour.sources.items()}}
     if "config" in meta:
         asked.update({f"config.{k}": v for k, v in _physics(config).items()})
         earlier = {**_BEFORE_KEYS, **meta["config"]}
