@@ -102,6 +102,8 @@ def test_mesh_paths_are_taken_from_the_config_file(beaker, tmp_path):
     with pytest.raises(UserError, match=r"sim.target_mesh = '.+': expected a mesh file \(.obj") as refused:
         load_config(DatasetConfig, path, ["sim.target_mesh=bowl.fbx"])
     assert repr(str(Path.cwd() / "bowl.fbx")) in str(refused.value)  # --set: from the current folder
+    with pytest.raises(UserError, match="sim.pourer_mesh makes new pours: it does not go with sim.from"):
+        load_config(DatasetConfig, path, ["sim.from=other_dataset"])
 
 
 def test_a_cavity_the_grid_cannot_fill_and_a_scene_past_the_grid_are_refused(tmp_path):
