@@ -1,9 +1,10 @@
 """The pourers and targets: procedural containers of real size, or a user's mesh file.
 
 Every container is a watertight mesh in its own body frame: metres, z up, the base
-centre at the origin, standing on z = 0, pouring toward +x (a mug's handle points to
--x). Its cavity is known: in closed form for the procedural ones (`RevolvedCavity`),
-by voxels for a user mesh (`VoxelCavity`).
+centre at the origin (a user mesh's: under the middle of its opening), standing on
+z = 0, pouring toward +x (a mug's handle points to -x). Its cavity is known: in closed
+form for the procedural ones (`RevolvedCavity`), by voxels for a user mesh
+(`VoxelCavity`).
 
 Sizes follow the authors' scene (a cup 1.3 units tall of radius 0.5, its inside about
 0.8 units across), scaled to a tumbler of 8 cm outer diameter. The walls are 8 mm (the
@@ -230,8 +231,8 @@ BUILDERS = {
 
 
 #: the extent (m) a container's mesh may have: a smaller one is a few cells of the coarse
-#: grids, a larger one puts a pour scene past the solver's grid (the largest built-in
-#: scene, the bottle over the fruit bowl, is 0.44 m by 0.58 m)
+#: grids, a larger one makes a pour domain many times the built-ins' (the largest, the
+#: bottle over the fruit bowl, is 0.45 x 0.30 x 0.58 m)
 MESH_SIZE_M = (0.02, 0.6)
 
 
