@@ -31,6 +31,7 @@ docs/render_vs_pathtraced.png shows the frames side by side. No test needs Mitsu
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 import os
 import sys
@@ -68,12 +69,17 @@ ENV_TO_MITSUBA = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 
 def import_mitsuba():
     """Mitsuba with its LLVM variant (Debian's libLLVM 19 unless DRJIT_LIBLLVM_PATH says
-    otherwise), or the scalar one; a one-line reason when neither runs, or when neither
-    libLLVM 19 nor DRJIT_LIBLLVM_PATH is there (drjit would abort on an older LLVM)."""
+    otherwise), or the scalar one. Skipped in one line (exit ``SKIP``, so ``make bench``
+    passes) when Mitsuba is not installed, when neither libLLVM 19 nor DRJIT_LIBLLVM_PATH
+    is there (drjit would abort on an older LLVM), or when no variant runs. Mitsuba is
+    looked for first: a fresh setup has neither it nor libLLVM 19, and the reason to give
+    is the missing extra."""
+    if importlib.util.find_spec("mitsuba") is None:
+        skip("Mitsuba 3 is not installed (make pathtrace installs it)")
     if "DRJIT_LIBLLVM_PATH" not in os.environ:
         if not Path(LIBLLVM).is_file():  # drjit would load Mesa's LLVM 15 and abort ("Cannot select")
-            raise SystemExit(f"bench_pathtrace: needs Debian's libllvm19 ({LIBLLVM}) for Mitsuba's LLVM variant: "
-                             "sudo apt-get install libllvm19 (or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16)")
+            skip(f"needs Debian's libllvm19 ({LIBLLVM}) for Mitsuba's LLVM variant: "
+                 "sudo apt-get install libllvm19 (or set DRJIT_LIBLLVM_PATH to a libLLVM >= 16)")
         os.environ["DRJIT_LIBLLVM_PATH"] = LIBLLVM
     try:
         import mitsuba as mi
