@@ -15,11 +15,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_dataset import generate
 
 from pourgen.pipeline.report import write_report
 from pourgen.records import RenderRecord, SimulationRecord
 
 pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[2]
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 
 
@@ -81,6 +83,41 @@ def test_report_loads_in_a_browser_with_every_sequence(reference, report, tmp_pa
     image = iio.imread(shot)
     assert image.shape[:2] == (1800, 1280)
     assert np.asarray(image[..., :3], np.float64).std() > 10, "the screenshot shows a page, not a blank"
+
+
+def test_demo_report_loads_in_a_browser_with_every_sequence(tmp_path):
+    """What `make demo` ends with: `pourgen generate scenes/demo.toml`, then `pourgen dataset
+    report`, opened in the browser. The demo's config as it is (its variant, 400 x 300, four
+    sequences, one a negative, preview clips), its pour cut to the test preset's grid and
+    0.6 s so the test runs in a minute; the report reads the same records either way."""
+    _browser()  # skips before the dataset is made
+    out = tmp_path / "demo"
+    made = generate(ROOT / "scenes" / "demo.toml", out, "--set", "sim.preset=test", "--set", "sim.duration_s=0.6")
+    assert made.returncode == 0, made.stdout + made.stderr
+    reported = subprocess.run([sys.executable, "-m", "pourgen", "dataset", "report", str(out)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=300)
+    assert reported.returncode == 0, reported.stderr
+    page = Path(reported.stdout.strip().splitlines()[-1])
+    assert page == out / "report" / "index.html", "the last line is the page to open"
+
+    loaded = _chromium(page, tmp_path / "profile", "--dump-dom")
+    assert loaded.returncode == 0, loaded.stderr[-2000:]
+    assert _console(loaded) == [], "the page logs nothing: every image and clip loads, no script error"
+    dom = _Ids()
+    dom.feed(loaded.stdout)
+    entries = [json.loads(line) for line in (out / "index.jsonl").read_text().splitlines()]
+    assert len(entries) == 4 and sum(entry["negative"] for entry in entries) == 1
+    for entry in entries:
+        assert dom.ids[f"render-{entry['render_id']}"]["tag"] == "tr"
+        assert dom.ids[f"sim-{entry['sim_id']}"]["tag"] == "tr"
+        assert (out / entry["path"] / "preview.mp4").is_file()
+
+    shot = tmp_path / "demo-report.png"
+    taken = _chromium(page, tmp_path / "profile", "--window-size=1280,1800", f"--screenshot={shot}")
+    assert taken.returncode == 0 and shot.is_file(), taken.stderr[-2000:]
+    import imageio.v3 as iio
+
+    assert np.asarray(iio.imread(shot)[..., :3], np.float64).std() > 10, "the screenshot shows a page"
 
 
 def test_report_figures_are_the_records_own(reference, report):
