@@ -1,4 +1,4 @@
-"""No import cycle among the train package's modules.
+"""No import cycle among the modules of either package, pourgen or train.
 
 The graph is read from every ``import`` / ``from ... import`` statement of every module
 (those inside functions too: an import put off until a call still makes the two modules
@@ -8,7 +8,9 @@ depend on each other), so a cycle is found however it is written.
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def module_name(path: Path, root: Path) -> str:
@@ -78,8 +80,13 @@ def test_the_graph_sees_every_kind_of_import(tmp_path):
     assert cycles(graph) == [["pkg.a", "pkg.b", "pkg.c", "pkg.a"]]
 
 
-def test_no_import_cycle_in_train():
-    graph = import_graph(ROOT / "train")
-    assert {"train.loop", "train.evaluate", "train.predict", "train.checkpoint"} <= set(graph)
+@pytest.mark.parametrize("package, some_modules", [
+    ("pourgen", {"pourgen.cli", "pourgen.records", "pourgen.pipeline.plan", "pourgen.sim.solver",
+                 "pourgen.render.renderer"}),
+    ("train", {"train.loop", "train.evaluate", "train.predict", "train.checkpoint"}),
+])
+def test_no_import_cycle(package, some_modules):
+    graph = import_graph(ROOT / package)
+    assert some_modules <= set(graph), "the graph covers the package's modules"
     found = cycles(graph)
     assert not found, "import cycles: " + "; ".join(" -> ".join(c) for c in found)
