@@ -60,29 +60,37 @@ def report(reference, tmp_path_factory) -> Path:
     return write_report(reference, tmp_path_factory.mktemp("report") / "report")
 
 
-def test_report_loads_in_a_browser_with_every_sequence(reference, report, tmp_path):
-    loaded = _chromium(report, tmp_path / "profile", "--dump-dom")
+def _check_in_browser(page: Path, dataset: Path, tmp_path: Path) -> tuple[dict, list[dict]]:
+    """Open ``page`` (the report of ``dataset``) in chromium: it loads with no console
+    message, every simulation and sequence of the index has its row, and a screenshot
+    shows a page, not a blank. The page's elements by id, and the index's entries."""
+    loaded = _chromium(page, tmp_path / "profile", "--dump-dom")
     assert loaded.returncode == 0, loaded.stderr[-2000:]
     assert _console(loaded) == [], "the page logs nothing: every image and clip loads, no script error"
     dom = _Ids()
     dom.feed(loaded.stdout)
-    entries = [json.loads(line) for line in (reference / "index.jsonl").read_text().splitlines()]
-    assert len(entries) == 3
+    entries = [json.loads(line) for line in (dataset / "index.jsonl").read_text().splitlines()]
     for entry in entries:
         assert dom.ids[f"render-{entry['render_id']}"]["tag"] == "tr"
         assert dom.ids[f"sim-{entry['sim_id']}"]["tag"] == "tr"
-    record = RenderRecord.open(reference / entries[0]["path"])
-    for name in record.meta["variables"]:
-        assert f"var-{name}" in dom.ids, f"the distribution of {name}"
 
     shot = tmp_path / "report.png"
-    taken = _chromium(report, tmp_path / "profile", "--window-size=1280,1800", f"--screenshot={shot}")
+    taken = _chromium(page, tmp_path / "profile", "--window-size=1280,1800", f"--screenshot={shot}")
     assert taken.returncode == 0 and shot.is_file(), taken.stderr[-2000:]
     import imageio.v3 as iio
 
     image = iio.imread(shot)
     assert image.shape[:2] == (1800, 1280)
     assert np.asarray(image[..., :3], np.float64).std() > 10, "the screenshot shows a page, not a blank"
+    return dom.ids, entries
+
+
+def test_report_loads_in_a_browser_with_every_sequence(reference, report, tmp_path):
+    ids, entries = _check_in_browser(report, reference, tmp_path)
+    assert len(entries) == 3
+    record = RenderRecord.open(reference / entries[0]["path"])
+    for name in record.meta["variables"]:
+        assert f"var-{name}" in ids, f"the distribution of {name}"
 
 
 def test_demo_report_loads_in_a_browser_with_every_sequence(tmp_path):
@@ -100,24 +108,10 @@ def test_demo_report_loads_in_a_browser_with_every_sequence(tmp_path):
     page = Path(reported.stdout.strip().splitlines()[-1])
     assert page == out / "report" / "index.html", "the last line is the page to open"
 
-    loaded = _chromium(page, tmp_path / "profile", "--dump-dom")
-    assert loaded.returncode == 0, loaded.stderr[-2000:]
-    assert _console(loaded) == [], "the page logs nothing: every image and clip loads, no script error"
-    dom = _Ids()
-    dom.feed(loaded.stdout)
-    entries = [json.loads(line) for line in (out / "index.jsonl").read_text().splitlines()]
+    ids, entries = _check_in_browser(page, out, tmp_path)
     assert len(entries) == 4 and sum(entry["negative"] for entry in entries) == 1
     for entry in entries:
-        assert dom.ids[f"render-{entry['render_id']}"]["tag"] == "tr"
-        assert dom.ids[f"sim-{entry['sim_id']}"]["tag"] == "tr"
         assert (out / entry["path"] / "preview.mp4").is_file()
-
-    shot = tmp_path / "demo-report.png"
-    taken = _chromium(page, tmp_path / "profile", "--window-size=1280,1800", f"--screenshot={shot}")
-    assert taken.returncode == 0 and shot.is_file(), taken.stderr[-2000:]
-    import imageio.v3 as iio
-
-    assert np.asarray(iio.imread(shot)[..., :3], np.float64).std() > 10, "the screenshot shows a page"
 
 
 def test_report_figures_are_the_records_own(reference, report):
