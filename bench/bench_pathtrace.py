@@ -250,7 +250,7 @@ def write_figure(path: Path, rows, per_frame) -> None:
     """Per frame: ours, the path-traced reference, the negative, each with the liquid's outline."""
     import cv2
 
-    from pourgen.render.sequence import write_png
+    from pourgen.records.media import write_png
 
     def outlined(img, mask):
         edge = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0

@@ -14,6 +14,8 @@ import numpy as np
 
 from pourgen.errors import UserError
 from pourgen.records import SimulationRecord
+from pourgen.records.media import Mp4Writer, write_png
+from pourgen.records.ply import read_mesh_ply
 
 WIDTH, HEIGHT = 480, 360
 FOV_Y_DEG = 40.0
@@ -73,14 +75,9 @@ def _faces(vertices: np.ndarray, faces: np.ndarray, camera: _Camera, colour, cul
     return xy.reshape(-1, 3, 2), depth.reshape(-1, 3).mean(axis=1), rgba
 
 
-def _load_ply(path: Path):
-    import trimesh
-
-    from pourgen.mesh_file import load_mesh
-
-    mesh = load_mesh(path, "ply", process=False, force="mesh")
-    if not isinstance(mesh, trimesh.Trimesh):  # an empty PLY loads as an empty scene
-        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+def _load_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) float64 vertices and (F, 3) int64 faces of a record's PLY mesh."""
+    mesh = read_mesh_ply(path)
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
 
 
@@ -148,19 +145,16 @@ def preview_simulation(sim_dir: Path, out_file: Path, frame_stride: int = 1) -> 
     record = SimulationRecord.open(Path(sim_dir))
     painter = _FramePainter(record)
     out_file.parent.mkdir(parents=True, exist_ok=True)
-    import imageio.v2 as imageio
-
     if suffix == ".png":
         picks = np.linspace(0, record.frames - 1, min(SHEET_FRAMES, record.frames)).round().astype(int)
         images = [painter.draw(int(k)) for k in picks]
         while len(images) % 4:
             images.append(np.full_like(images[0], 255))
         rows = [np.concatenate(images[i:i + 4], axis=1) for i in range(0, len(images), 4)]
-        imageio.imwrite(out_file, np.concatenate(rows, axis=0))
+        write_png(out_file, np.concatenate(rows, axis=0))
         return out_file
     fps = max(record.fps / frame_stride, 1.0)
-    with imageio.get_writer(out_file, fps=fps, codec="libx264", macro_block_size=1,
-                            ffmpeg_log_level="error") as writer:
+    with Mp4Writer(out_file, fps) as writer:
         for frame in range(0, record.frames, frame_stride):
-            writer.append_data(painter.draw(frame))
+            writer.add(painter.draw(frame))
     return out_file

@@ -97,9 +97,9 @@ def test_a_liquid_this_preset_cannot_run_is_refused_naming_a_preset_that_can(sce
 
 def test_render_liquid_sets_the_optics_unless_they_are_set():
     rng = lambda: np.random.default_rng(7)  # noqa: E731
-    plain = sample_render_variables(rng(), 0.0, "all", {})
+    plain = sample_render_variables(rng(), "all", {})
     assert plain.liquid is None and plain.absorption_per_m == plain.scattering_per_m == (0.0, 0.0, 0.0)
-    milk = sample_render_variables(rng(), 0.0, "all", RenderConfig(liquid="milk").variable_specs())
+    milk = sample_render_variables(rng(), "all", RenderConfig(liquid="milk").variable_specs())
     assert (milk.ior, milk.absorption_per_m, milk.scattering_per_m) == (
         LIQUIDS["milk"].ior, LIQUIDS["milk"].absorption_per_m, LIQUIDS["milk"].scattering_per_m)
     # every other variable drawn as without the liquid (its draw comes after theirs)
@@ -107,10 +107,10 @@ def test_render_liquid_sets_the_optics_unless_they_are_set():
                                                                            "scattering_per_m")}
     assert same == {k: v for k, v in dataclasses.asdict(plain).items() if k in same}
     specs = RenderConfig(liquid="milk", ior=1.5, absorption_per_m=[1, 2, 3]).variable_specs()
-    mixed = sample_render_variables(rng(), 0.0, "all", json.loads(json.dumps(specs)))  # as a job reads them
+    mixed = sample_render_variables(rng(), "all", json.loads(json.dumps(specs)))  # as a job reads them
     assert mixed.ior == 1.5 and mixed.absorption_per_m == (1.0, 2.0, 3.0)
     assert mixed.scattering_per_m == LIQUIDS["milk"].scattering_per_m
-    drawn = {sample_render_variables(np.random.default_rng(s), 0.0, "all",
+    drawn = {sample_render_variables(np.random.default_rng(s), "all",
                                      RenderConfig(liquid="*").variable_specs()).liquid for s in range(60)}
     assert drawn == set(LIQUIDS)
     meta = milk.as_meta()

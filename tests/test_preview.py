@@ -11,7 +11,7 @@ from pourgen.errors import UserError
 from pourgen.geometry import load_container
 from pourgen.preview import HEIGHT, WIDTH, preview_simulation
 from pourgen.records import write_json, write_meta, write_volumes_csv
-from pourgen.sim.surface import write_ply
+from pourgen.records.ply import write_mesh_ply
 from pourgen.sim.trajectories import tilt_pose
 
 FRAMES = 4
@@ -22,8 +22,8 @@ def record(tmp_path_factory):
     """A small hand-made SimulationRecord: a cup tipping over a bowl, a drop of liquid falling."""
     root = tmp_path_factory.mktemp("sims") / "cup-bowl-f60-slow"
     cup, bowl = load_container("cup", "pourer"), load_container("bowl", "target")
-    write_ply(cup.mesh, root / "containers" / "pourer.ply")
-    write_ply(bowl.mesh, root / "containers" / "target.ply")
+    write_mesh_ply(root / "containers" / "pourer.ply", cup.mesh)
+    write_mesh_ply(root / "containers" / "target.ply", bowl.mesh)
     pivot = np.array([-0.05, 0.0, 0.19])
     poses = {"pourer": [tilt_pose(20.0 * k, cup.lip_m, pivot).tolist() for k in range(FRAMES)],
              "target": [np.eye(4).tolist()] * FRAMES}
@@ -32,7 +32,7 @@ def record(tmp_path_factory):
         drop = trimesh.creation.icosphere(subdivisions=2, radius=0.01)
         drop.apply_translation([-0.04, 0.0, 0.17 - 0.03 * k])
         mesh = drop if k else trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int))
-        write_ply(mesh, root / "liquid" / f"{k:05d}.ply")
+        write_mesh_ply(root / "liquid" / f"{k:05d}.ply", mesh)
     write_volumes_csv(root / "volumes.csv", [(k, k / 30, 1e-4, 0.0, 0.0, 0.0) for k in range(FRAMES)])
     write_meta(root, {"sim_id": root.name, "fps": 30, "frames": FRAMES, "containers": ["pourer", "target"],
                       "domain_lo_m": [-0.2, -0.12, 0.0], "domain_hi_m": [0.12, 0.12, 0.3]})

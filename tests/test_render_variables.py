@@ -18,7 +18,7 @@ from pourgen.rng import generator
 
 def draws(render: RenderConfig, n: int = 400):
     specs = render.variable_specs()
-    return [sample_render_variables(generator(1, "render", "sim", k), 0.0, render.viewpoints, specs)
+    return [sample_render_variables(generator(1, "render", "sim", k), render.viewpoints, specs)
             for k in range(n)]
 
 

@@ -8,7 +8,6 @@ next run replaces.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -43,8 +42,7 @@ def _render(dataset_dir: Path, record: str, params: dict[str, Any], renderers: d
     config = from_mapping(RenderConfig, params["render"], "render")
     scene = SimulationScene(dataset_dir / params["sim_dir"])
     rng = generator(params["seed"], "render", params["sim_id"], params["index"])
-    variables = sample_render_variables(rng, 0.0, config.viewpoints, params["variables"])
-    variables = dataclasses.replace(variables, negative=bool(params["negative"]))
+    variables = sample_render_variables(rng, config.viewpoints, params["variables"], bool(params["negative"]))
     size = (config.width, config.height)
     cached = renderers is not None and size in renderers
     renderer = renderers[size] if cached else Renderer(*size)

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from pourgen.errors import UserError, disk_error
-from pourgen.pipeline.stats import _read_png, _write_grid
+from pourgen.pipeline.stats import write_thumbnail_grid
 from pourgen.records import (
     DATASET_NAME,
     DatasetIndex,
@@ -43,6 +43,7 @@ from pourgen.records import (
     read_json,
     simulation_roots,
 )
+from pourgen.records.media import read_png
 
 REPORT_DIR = "report"
 STRIP_FRAMES = 6  # rgb frames per thumbnail strip, evenly spaced over the sequence
@@ -109,9 +110,9 @@ def _simulations(dataset_dir: Path, renders: list[RenderRecord], roots: list[Pat
 def _strip(record: RenderRecord, out_dir: Path) -> str:
     """A strip of ``STRIP_FRAMES`` evenly spaced rgb frames; its path relative to ``out_dir``."""
     frames = np.linspace(0, record.frames - 1, min(STRIP_FRAMES, record.frames)).round().astype(int)
-    images = [_read_png(record.frame_path("rgb", int(k)))[..., :3] for k in frames]
+    images = [read_png(record.frame_path("rgb", int(k)))[..., :3] for k in frames]
     rel = f"strips/{record.render_id}.png"
-    _write_grid(out_dir / rel, images, columns=len(images), width=STRIP_WIDTH_PX)
+    write_thumbnail_grid(out_dir / rel, images, columns=len(images), width=STRIP_WIDTH_PX)
     return rel
 
 

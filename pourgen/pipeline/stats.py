@@ -8,15 +8,7 @@ import numpy as np
 
 from pourgen.errors import UserError
 from pourgen.records import DATASET_NAME, VISIBLE_LIQUID, DatasetIndex, RenderRecord, read_json
-
-
-def _read_png(path: Path) -> np.ndarray:
-    import imageio.v3 as iio
-
-    try:
-        return iio.imread(path)
-    except (OSError, ValueError) as exc:
-        raise UserError(f"cannot read {path}: {exc}") from None
+from pourgen.records.media import read_png, write_png
 
 
 def dataset_stats(dataset_dir: Path, thumbnails: Path | None = None, sample_frames: int = 8,
@@ -39,13 +31,13 @@ def dataset_stats(dataset_dir: Path, thumbnails: Path | None = None, sample_fram
         frames = np.linspace(0, record.frames - 1, min(sample_frames, record.frames)).round().astype(int)
         seq_a, seq_v = [], []
         for k in frames:
-            labels = _read_png(record.frame_path("labels", int(k)))
+            labels = read_png(record.frame_path("labels", int(k)))
             seq_a.append(float((labels[..., 2] > 0).mean()))
             seq_v.append(float((labels[..., 3] == VISIBLE_LIQUID).mean()))
         amodal.append(np.mean(seq_a))
         visible.append(np.mean(seq_v))
         middle = int(frames[len(frames) // 2])
-        thumbs.append(_read_png(record.frame_path("rgb", middle))[..., :3])
+        thumbs.append(read_png(record.frame_path("rgb", middle))[..., :3])
     positives = [i for i, e in enumerate(entries) if not e.get("negative")]
     result = {
         "dataset": str(dataset_dir),
@@ -61,14 +53,15 @@ def dataset_stats(dataset_dir: Path, thumbnails: Path | None = None, sample_fram
     }
     if thumbs:
         path = thumbnails or dataset_dir / "thumbnails.png"
-        _write_grid(path, thumbs, columns)
+        write_thumbnail_grid(path, thumbs, columns)
         result["thumbnails"] = str(path)
     return result
 
 
-def _write_grid(path: Path, images: list[np.ndarray], columns: int, width: int = 160) -> None:
+def write_thumbnail_grid(path: Path, images: list[np.ndarray], columns: int, width: int = 160) -> None:
+    """(H, W, 3) RGB ``images`` shrunk to ``width`` pixels across, ``columns`` a row, as
+    one PNG at ``path``."""
     import cv2
-    import imageio.v3 as iio
 
     h, w = images[0].shape[:2]
     height = round(width * h / w)
@@ -78,4 +71,4 @@ def _write_grid(path: Path, images: list[np.ndarray], columns: int, width: int =
     for i, im in enumerate(small):
         r, c = divmod(i, columns)
         grid[r * height:(r + 1) * height, c * width:(c + 1) * width] = im
-    iio.imwrite(path, grid)
+    write_png(path, grid)

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from pourgen.records import RenderRecord
-from pourgen.render.sequence import preview_frame, write_png
+from pourgen.records.media import read_png, write_png
+from pourgen.render.sequence import preview_frame
 
 CAPTION_PX = 18
 
@@ -36,16 +37,14 @@ def _caption(record: RenderRecord, width: int) -> np.ndarray:
 def contact_sheet(record_dirs: list[Path], out_path: Path, frames_per_record: int = 3) -> Path:
     """Write a PNG with one row per record: ``frames_per_record`` frames spread over the
     sequence, each rgb beside its labels (amodal colours, dimmed where hidden)."""
-    import cv2
-
     rows = []
     for record_dir in record_dirs:
         record = RenderRecord.open(Path(record_dir))
         picks = np.linspace(0, record.frames - 1, frames_per_record).round().astype(int)
         tiles = []
         for k in picks:
-            rgb = cv2.imread(str(record.frame_path("rgb", int(k))), cv2.IMREAD_COLOR)[..., ::-1]
-            labels = cv2.imread(str(record.frame_path("labels", int(k))), cv2.IMREAD_UNCHANGED)[..., [2, 1, 0, 3]]
+            rgb = read_png(record.frame_path("rgb", int(k)))
+            labels = read_png(record.frame_path("labels", int(k)))
             tiles.append(preview_frame(rgb, labels))
             tiles.append(np.full((rgb.shape[0], 4, 3), 255, np.uint8))
         row = np.hstack(tiles[:-1])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pourgen.records import RecordError
+from pourgen.records.ply import read_mesh_ply
 
 
 @dataclass(frozen=True)
@@ -83,74 +83,8 @@ def mesh_from_arrays(vertices: np.ndarray, faces: np.ndarray, closed: bool,
     return MeshData(vertices, normals, faces, closed)
 
 
-_PLY_TYPES = {"float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8", "uchar": "u1", "uint8": "u1",
-              "char": "i1", "int8": "i1", "short": "<i2", "int16": "<i2", "ushort": "<u2", "uint16": "<u2",
-              "int": "<i4", "int32": "<i4", "uint": "<u4", "uint32": "<u4"}
-
-
-def _read_simple_ply(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
-    """Vertices, faces and normals of a binary little-endian PLY holding only a vertex
-    element of scalar properties and a face element of triangles; None for anything else."""
-    end = data.find(b"end_header\n")
-    if not data.startswith(b"ply\n") or end < 0:
-        return None
-    elements: list[list] = []
-    for line in data[:end].decode("ascii", "replace").splitlines()[1:]:
-        words = line.split()
-        if not words or words[0] in ("comment", "obj_info"):
-            continue
-        if words[0] == "format" and words[1:2] != ["binary_little_endian"]:
-            return None
-        if words[0] == "element":
-            elements.append([words[1], int(words[2]), []])
-        elif words[0] == "property" and elements:
-            elements[-1][2].append(words[1:])
-    if [e[0] for e in elements] != ["vertex", "face"]:
-        return None
-    (_, n_vertices, vprops), (_, n_faces, fprops) = elements
-    if any(p[0] == "list" or p[0] not in _PLY_TYPES for p in vprops) or len(fprops) != 1 or fprops[0][0] != "list":
-        return None
-    count_type, index_type = _PLY_TYPES.get(fprops[0][1]), _PLY_TYPES.get(fprops[0][2])
-    if count_type is None or index_type is None:
-        return None
-    vdtype = np.dtype([(p[1], _PLY_TYPES[p[0]]) for p in vprops])
-    fdtype = np.dtype([("n", count_type), ("i", index_type, (3,))])
-    body = end + len(b"end_header\n")
-    if len(data) != body + n_vertices * vdtype.itemsize + n_faces * fdtype.itemsize:
-        return None  # not all triangles, or trailing data
-    vert = np.frombuffer(data, vdtype, n_vertices, body)
-    face = np.frombuffer(data, fdtype, n_faces, body + n_vertices * vdtype.itemsize)
-    if n_faces and not (face["n"] == 3).all():
-        return None
-    names = vdtype.names or ()
-    if not {"x", "y", "z"} <= set(names):
-        return None
-    vertices = np.stack([vert["x"], vert["y"], vert["z"]], axis=1)
-    normals = np.stack([vert["nx"], vert["ny"], vert["nz"]], axis=1) if {"nx", "ny", "nz"} <= set(names) else None
-    return vertices, face["i"], normals
-
-
 def load_ply(path: Path, closed: bool) -> MeshData:
-    """Read a PLY triangle mesh (0 faces allowed); a RecordError if it is not one. Binary
-    triangle meshes (what the solver writes) are read directly, anything else by trimesh."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise RecordError(f"cannot read mesh {path}: {exc.strerror or exc}") from None
-    simple = _read_simple_ply(data)
-    if simple is not None:
-        vertices, faces, normals = simple
-        if len(faces) and int(faces.max()) >= len(vertices):
-            raise RecordError(f"corrupt mesh {path}: a face indexes a missing vertex")
-        return mesh_from_arrays(vertices, faces, closed, normals)
-    from pourgen.mesh_file import load_mesh
-
-    try:
-        mesh = load_mesh(path, "ply", process=False, force="mesh")
-    except Exception as exc:  # trimesh raises many types for malformed files
-        raise RecordError(f"cannot read mesh {path}: {exc}") from None
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
-    if faces.size == 0:
-        return EMPTY_MESH
-    return mesh_from_arrays(np.asarray(mesh.vertices), faces, closed)
+    """The PLY triangle mesh at ``path`` (0 faces allowed; :func:`pourgen.records.ply.read_mesh_ply`,
+    a RecordError if it is not one) as a MeshData: its normals when it holds them."""
+    mesh = read_mesh_ply(path)
+    return mesh_from_arrays(mesh.vertices, mesh.faces, closed, mesh.normals)

@@ -1,5 +1,5 @@
 """Render one sequence of a SimulationRecord into a RenderRecord: rgb, labels, depth,
-preview, meta.
+preview, meta (the files' layouts: :mod:`pourgen.records`).
 
 The render jobs of ``pourgen generate`` and ``pourgen render`` (:mod:`pourgen.pipeline`)
 call :func:`render_record` with the variables their job's seed draws, so any sequence
@@ -15,72 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from pourgen.errors import disk_error
-from pourgen.records import LABEL_VALUES, prepare_record_dir, write_meta
+from pourgen.records import DEPTH_DOC, LABEL_VALUES, prepare_record_dir, write_meta
+from pourgen.records.media import FrameWriter, Mp4Writer
 from pourgen.render import environments, textures
 from pourgen.render.assets import TABLES
 from pourgen.render.backdrop import VIDEO_FPS, BackdropMotion, background_video
 from pourgen.render.camera import Camera, orbit_pose
-from pourgen.render.renderer import FrameImages, LiquidShading, Renderer
+from pourgen.render.renderer import LiquidShading, Renderer
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene
 from pourgen.render.variables import RenderVariables
 
-DEPTH_DOC = "uint16 millimetres along the camera axis; 0 = no surface (the backdrop is a picture, not a surface)"
 # Container textures wrap twice around the axis and repeat every 12.5 cm of height: at
 # 400x300 a 128-px texture then maps about 1-2 texels to a pixel (no mip-maps needed).
 TEXTURE_TILES = (2.0, 8.0)
-
-
-def write_png(path: Path, image: np.ndarray) -> None:
-    """Write an (H, W) uint16/uint8, (H, W, 3) RGB or (H, W, 4) RGBA image as PNG."""
-    import cv2
-
-    if image.ndim == 3:  # OpenCV wants BGR(A)
-        image = image[..., [2, 1, 0, 3]] if image.shape[2] == 4 else image[..., ::-1]
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(image))
-    if not ok:
-        raise ValueError(f"OpenCV cannot encode a {image.shape} {image.dtype} image as PNG")
-    _write_file(path, data.tobytes())
-
-
-def _write_file(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path``; a full disk is a DiskFull error (no fsync: a frame of an
-    incomplete record is rewritten whole by the next run, and meta.json is fsynced last)."""
-    try:
-        with open(path, "wb") as f:
-            f.write(data)
-    except OSError as exc:
-        raise disk_error(path, exc) from exc
-
-
-class FrameWriter:
-    """Writes each frame's rgb, labels and depth PNGs on worker threads (OpenCV encodes
-    without the GIL), so encoding overlaps the rendering of the next frames."""
-
-    MAX_PENDING = 12
-
-    def __init__(self, out_dir: Path, workers: int = 2):
-        self.out_dir = Path(out_dir)
-        for kind in ("rgb", "labels", "depth"):
-            (self.out_dir / kind).mkdir(parents=True, exist_ok=True)
-        self.pool = ThreadPoolExecutor(max_workers=workers)
-        self.pending: list = []
-
-    def write(self, frame: int, images: FrameImages) -> None:
-        name = f"{frame:05d}.png"
-        for kind, image in (("rgb", images.rgb), ("labels", images.labels), ("depth", images.depth_mm)):
-            self.pending.append(self.pool.submit(write_png, self.out_dir / kind / name, image))
-        while len(self.pending) > self.MAX_PENDING:
-            self.pending.pop(0).result()
-
-    def close(self) -> None:
-        """Wait for every write; raises the first error."""
-        try:
-            for job in self.pending:
-                job.result()
-        finally:
-            self.pending = []
-            self.pool.shutdown(wait=True)
 
 
 def preview_frame(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
@@ -89,26 +36,6 @@ def preview_frame(rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
     masks = labels[..., :3]
     on_top = labels[..., 3:4] == np.arange(1, 4, dtype=np.uint8)  # (H, W, 3): channel c visible
     return np.hstack([rgb, np.where(on_top, masks, masks // 5 * 2)])
-
-
-class _Preview:
-    """preview.mp4, written frame by frame (H.264; heights padded to even)."""
-
-    def __init__(self, path: Path, fps: float):
-        import imageio.v2 as imageio
-
-        self.writer = imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=1,
-                                         ffmpeg_log_level="error", quality=7,
-                                         output_params=["-preset", "veryfast"])  # keeps up with rendering
-
-    def add(self, frame: np.ndarray) -> None:
-        h, w = frame.shape[:2]
-        if h % 2 or w % 2:
-            frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)))
-        self.writer.append_data(frame)
-
-    def close(self) -> None:
-        self.writer.close()
 
 
 def render_sequence(renderer: Renderer, scene: SimulationScene, variables: RenderVariables, out_dir: Path,
@@ -143,7 +70,7 @@ def render_sequence(renderer: Renderer, scene: SimulationScene, variables: Rende
         backdrop = video.overlay(video_frame) if isinstance(video, BackdropMotion) else video.frame(video_frame)
         return backdrop, None if variables.negative else scene.liquid(sim_frame)
 
-    preview = _Preview(out_dir / "preview.mp4", scene.fps / frame_stride)
+    preview = Mp4Writer(out_dir / "preview.mp4", scene.fps / frame_stride, quality=7, fast=True)
     writer = FrameWriter(out_dir)
     reader = ThreadPoolExecutor(max_workers=1)
     try:

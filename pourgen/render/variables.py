@@ -312,19 +312,19 @@ def _pick(spec: dict[str, Any], u: float, numeric: str | None) -> Any:
     return float(lo + u * (hi - lo))
 
 
-def sample_render_variables(rng: np.random.Generator, negative_share: float = 0.0, viewpoints: str = "all",
-                            specs: dict[str, dict[str, Any] | None] | None = None) -> RenderVariables:
-    """Draw one sequence's variables: uniform over each factor of the paper's space; a
-    negative (no liquid) with probability ``negative_share``; ``viewpoints`` a subset of
-    :data:`pourgen.variants.VIEWPOINT_SUBSETS` ("all" 48, "paper" 6, "level" or "high" 24
-    each); then each variable that ``specs`` (name -> :func:`resolve_spec`'d
-    spec) sets, or that has a default spec, takes its value from that spec."""
-    if not 0.0 <= negative_share <= 1.0:
-        raise UserError(f"negative share {negative_share} must lie in [0, 1]")
+def sample_render_variables(rng: np.random.Generator, viewpoints: str = "all",
+                            specs: dict[str, dict[str, Any] | None] | None = None,
+                            negative: bool = False) -> RenderVariables:
+    """Draw one sequence's variables: uniform over each factor of the paper's space;
+    ``viewpoints`` a subset of :data:`pourgen.variants.VIEWPOINT_SUBSETS` ("all" 48,
+    "paper" 6, "level" or "high" 24 each); then each variable that ``specs`` (name ->
+    :func:`resolve_spec`'d spec) sets, or that has a default spec, takes its value from
+    that spec. ``negative`` (no liquid) is given, not drawn: the plan picks the negatives
+    of each simulation (:func:`pourgen.pipeline.plan.plan_renders`)."""
     if viewpoints not in space.VIEWPOINT_SUBSETS:
         raise UserError(f"viewpoints {viewpoints!r} must be one of {', '.join(space.VIEWPOINT_SUBSETS)}")
     pool = space.VIEWPOINT_SUBSETS[viewpoints]
-    negative = bool(rng.random() < negative_share)
+    rng.random()  # the first number of a sequence's stream is unused: the others keep their values
     viewpoint = int(pool[int(rng.integers(len(pool)))])
     video = int(rng.integers(space.BACKGROUND_VIDEOS))
     pourer = int(rng.integers(space.POURER_TEXTURES))

@@ -40,22 +40,14 @@ from pourgen.geometry import Container
 from pourgen.geometry.cavity import solid_voxels
 from pourgen.geometry.collision import grown_mesh
 from pourgen.liquids import DEFAULT_LIQUID, Liquid, get_liquid
-from pourgen.records import (
-    atomic_write_bytes,
-    frame_name,
-    is_complete,
-    parcels_ply_bytes,
-    prepare_record_dir,
-    write_json,
-    write_meta,
-    write_volumes_csv,
-)
+from pourgen.records import frame_name, is_complete, prepare_record_dir, write_json, write_meta, write_volumes_csv
+from pourgen.records.ply import write_mesh_ply, write_parcels_ply
 from pourgen.sim import checkpoint
 from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
 from pourgen.sim.parcel_mesh import parcel_mesh
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
-from pourgen.sim.surface import liquid_surface, write_ply
+from pourgen.sim.surface import liquid_surface
 from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint, tau_in_range
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
@@ -300,10 +292,10 @@ class _Run:
         return trimesh.util.concatenate([m for m in (grid, drops) if len(m.faces)])
 
     def write_parcels(self, parcels: dict, path: Path) -> None:
-        """parcels/NNNNN.ply: the parcels in flight (records.PARCEL_PROPERTIES)."""
+        """parcels/NNNNN.ply: the parcels in flight (records.ply.PARCEL_PROPERTIES)."""
         mass = parcels["volume_m3"] * self.liquid.density_kg_m3
-        atomic_write_bytes(path, parcels_ply_bytes(parcels["position_m"], parcels["velocity_m_s"], mass,
-                                                   parcels["id"], parcels["prev"], parcels["age_s"]))
+        write_parcels_ply(path, parcels["position_m"], parcels["velocity_m_s"], mass, parcels["id"],
+                          parcels["prev"], parcels["age_s"])
 
 
 @dataclass(frozen=True)
@@ -442,7 +434,7 @@ def _simulate_frames(run: _Run, record_dir: Path, pour: _Pour, state: checkpoint
             parcels = run.solver.parcels()
             if run.solver.parcel_capacity:
                 run.write_parcels(parcels, record_dir / "parcels" / frame_name(frame, "ply"))
-            write_ply(run.surface(parcels), record_dir / "liquid" / frame_name(frame, "ply"))
+            write_mesh_ply(record_dir / "liquid" / frame_name(frame, "ply"), run.surface(parcels))
             state.rows.append((frame, frame / fps, *run.volumes(frame, parcels)))
             state.frame = frame
             if checkpoint_every and frame % checkpoint_every == 0 and 0 < frame < frames - 1:
@@ -550,8 +542,8 @@ def _check_same_settings(record_dir: Path, pour: _Pour, config: dict[str, Any]) 
 
 def _write_containers(record_dir: Path, scene: PourScene, frames: int, fps: int) -> None:
     """containers/<name>.ply in body frames and poses.json (body -> world, per frame)."""
-    write_ply(scene.pourer.mesh, record_dir / "containers" / "pourer.ply")
-    write_ply(scene.target.mesh, record_dir / "containers" / "target.ply")
+    write_mesh_ply(record_dir / "containers" / "pourer.ply", scene.pourer.mesh)
+    write_mesh_ply(record_dir / "containers" / "target.ply", scene.target.mesh)
     poses = {
         "pourer": [scene.pourer_pose(k / fps).tolist() for k in range(frames)],
         "target": [scene.target_pose.tolist() for _ in range(frames)],

@@ -42,7 +42,6 @@ without pushing it through a wall only a cell thick.
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -50,8 +49,6 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from skimage.measure import find_contours, marching_cubes
-
-from pourgen.records import atomic_write_bytes
 
 LEVEL = 0.5
 WALL_SHARE = 0.4  # solid cells take this share of their liquid neighbours' fill
@@ -354,14 +351,3 @@ def _piece_volumes(verts: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> 
     tri = verts[faces]
     signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
     return np.bincount(labels[faces[:, 0]], weights=signed, minlength=labels.max() + 1)
-
-
-def ply_bytes(mesh: trimesh.Trimesh) -> bytes:
-    """Binary little-endian PLY (float32 positions and normals, int32 faces); deterministic."""
-    normals = len(mesh.faces) > 0
-    return trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=normals)
-
-
-def write_ply(mesh: trimesh.Trimesh, path: Path) -> None:
-    """Write ``mesh`` as PLY to ``path`` atomically."""
-    atomic_write_bytes(Path(path), ply_bytes(mesh))

@@ -11,7 +11,8 @@ import trimesh
 
 from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
-from pourgen.records import SimulationRecord, read_parcels_ply
+from pourgen.records import SimulationRecord
+from pourgen.records.ply import read_parcels_ply
 from pourgen.sim import pour
 from pourgen.sim.checkpoint import CHECKPOINT_DIR, CHECKPOINT_NAME
 from pourgen.sim.pour import Preset, simulate_variant

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from pourgen.sim.surface import liquid_surface, ply_bytes, write_ply
+from pourgen.records.ply import mesh_ply_bytes, write_mesh_ply
+from pourgen.sim.surface import liquid_surface
 
 DX = 0.004
 ORIGIN = np.array([-0.1, 0.05, 0.0])
@@ -84,14 +85,14 @@ def test_dry_field_gives_an_empty_mesh_and_ply(tmp_path):
     mesh = liquid_surface(np.zeros((8, 8, 8), dtype=np.float32), ORIGIN, DX)
     assert len(mesh.faces) == 0
     path = tmp_path / "dry.ply"
-    write_ply(mesh, path)
+    write_mesh_ply(path, mesh)
     assert path.read_bytes().startswith(b"ply\n") and b"element face 0" in path.read_bytes()
 
 
 def test_ply_is_deterministic_and_reads_back(tmp_path):
     fill = _sphere_fill((20, 20, 20), ORIGIN + 0.04, 0.02)
-    a = ply_bytes(liquid_surface(fill, ORIGIN, DX))
-    b = ply_bytes(liquid_surface(fill.copy(), ORIGIN, DX))
+    a = mesh_ply_bytes(liquid_surface(fill, ORIGIN, DX))
+    b = mesh_ply_bytes(liquid_surface(fill.copy(), ORIGIN, DX))
     assert a == b
     back = trimesh.load(io.BytesIO(a), file_type="ply", process=False)
     mesh = liquid_surface(fill, ORIGIN, DX)

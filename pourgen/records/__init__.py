@@ -1,5 +1,10 @@
 """Records on disk: SimulationRecord, RenderRecord and the dataset index.
 
+This package owns every record file's layout, readers beside writers: here the folders,
+``meta.json``, JSON and CSV files and the index; :mod:`pourgen.records.ply` the meshes
+and parcels; :mod:`pourgen.records.media` the PNG images and MP4 clips. Stages hand
+them arrays and meshes and never lay out bytes themselves.
+
 A record is one folder. Its ``meta.json`` is written last and atomically (temporary
 name, fsync, rename): its presence means the record is complete. Readers refuse
 incomplete or corrupt records with a :class:`RecordError` naming the folder and the
@@ -45,6 +50,10 @@ LABEL_VALUES = {
         str(VISIBLE_LIQUID): "liquid visible on top",
     },
 }
+#: a RenderRecord's image folders, one NNNNN.png a frame in each
+FRAME_KINDS = ("rgb", "labels", "depth")
+#: what a depth/NNNNN.png pixel holds
+DEPTH_DOC = "uint16 millimetres along the camera axis; 0 = no surface (the backdrop is a picture, not a surface)"
 
 # Wall-clock timings in meta.json: the only bytes that differ between two runs of the same
 # config and seed (a record is otherwise byte-identical however often it is remade).
@@ -284,49 +293,6 @@ def write_volumes_csv(path: Path, rows: list[tuple[float, ...]]) -> None:
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
-#: a parcels/NNNNN.ply vertex: world position (m), velocity (m/s), mass (kg), id, the id
-#: of the parcel before it in its stream (-1: none), age (s)
-PARCEL_PROPERTIES = (("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("vx", "<f4"), ("vy", "<f4"),
-                     ("vz", "<f4"), ("mass", "<f4"), ("id", "<i4"), ("prev", "<i4"), ("age", "<f4"))
-_PLY_TYPES = {"<f4": "float", "<i4": "int"}
-
-
-def parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s) -> bytes:
-    """A binary little-endian PLY point cloud of parcels (:data:`PARCEL_PROPERTIES`)."""
-    import numpy as np
-
-    n = len(ids)
-    rec = np.zeros(n, dtype=list(PARCEL_PROPERTIES))
-    pos, vel = np.asarray(position_m).reshape(n, 3), np.asarray(velocity_m_s).reshape(n, 3)
-    for a, name in enumerate("xyz"):
-        rec[name] = pos[:, a]
-        rec["v" + name] = vel[:, a]
-    rec["mass"], rec["id"], rec["prev"], rec["age"] = mass_kg, ids, prev, age_s
-    header = ["ply", "format binary_little_endian 1.0", "comment pourgen parcels", f"element vertex {n}"]
-    header += [f"property {_PLY_TYPES[t]} {name}" for name, t in PARCEL_PROPERTIES]
-    return ("\n".join(header + ["end_header"]) + "\n").encode("ascii") + rec.tobytes()
-
-
-def read_parcels_ply(path: Path):
-    """A parcels PLY (as :func:`parcels_ply_bytes` writes) as a numpy record array."""
-    import numpy as np
-
-    data = Path(path).read_bytes()
-    end = data.find(b"end_header\n")
-    if not data.startswith(b"ply\n") or end < 0:
-        raise RecordError(f"corrupt parcels file {path}: not a PLY file")
-    lines = data[:end].decode("ascii", "replace").splitlines()
-    count = [int(line.split()[2]) for line in lines if line.startswith("element vertex")]
-    props = [tuple(line.split()[1:3]) for line in lines if line.startswith("property")]
-    if not count or props != [(_PLY_TYPES[t], name) for name, t in PARCEL_PROPERTIES]:
-        raise RecordError(f"corrupt parcels file {path}: not the parcel properties {PARCEL_PROPERTIES}")
-    body = data[end + len(b"end_header\n"):]
-    dtype = np.dtype(list(PARCEL_PROPERTIES))
-    if len(body) != count[0] * dtype.itemsize:
-        raise RecordError(f"corrupt parcels file {path}: {len(body)} bytes for {count[0]} parcels")
-    return np.frombuffer(body, dtype=dtype)
-
-
 @dataclass(frozen=True)
 class RenderRecord:
     """A complete rendered sequence: rgb, labels, depth per frame, and what was drawn."""
@@ -352,7 +318,7 @@ class RenderRecord:
         return int(self.meta["frames"])
 
     def frame_path(self, kind: str, frame: int) -> Path:
-        """Path of frame ``frame`` of ``kind`` in {"rgb", "labels", "depth"}."""
+        """Path of frame ``frame`` of ``kind`` (one of :data:`FRAME_KINDS`)."""
         return inside(self.path, f"{kind}/{frame_name(frame, 'png')}", "record file")
 
     def sim_dir(self, roots: list[Path]) -> Path:
