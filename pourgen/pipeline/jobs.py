@@ -33,16 +33,16 @@ def run_job(dataset_dir: str | Path, job: dict[str, Any], renderers: dict | None
 def _render(dataset_dir: Path, record: str, params: dict[str, Any], renderers: dict | None) -> Path:
     """One sequence: variables drawn from the job's seed and specs, the plan's negative flag."""
     from pourgen.config import RenderConfig, from_mapping
+    from pourgen.pipeline.plan import render_generator
     from pourgen.render.renderer import Renderer
     from pourgen.render.scene import SimulationScene
     from pourgen.render.sequence import render_record
     from pourgen.render.variables import sample_render_variables
-    from pourgen.rng import generator
 
     config = from_mapping(RenderConfig, params["render"], "render")
     scene = SimulationScene(dataset_dir / params["sim_dir"])
-    rng = generator(params["seed"], "render", params["sim_id"], params["index"])
-    variables = sample_render_variables(rng, config.viewpoints, params["variables"], bool(params["negative"]))
+    variables = sample_render_variables(render_generator(params), config.viewpoints, params["variables"],
+                                        bool(params["negative"]))
     size = (config.width, config.height)
     cached = renderers is not None and size in renderers
     renderer = renderers[size] if cached else Renderer(*size)

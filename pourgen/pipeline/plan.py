@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from pourgen.config import DatasetConfig, RenderConfig, SimConfig, to_dict
 from pourgen.errors import UserError
 from pourgen.rng import derive_seed, generator
@@ -54,6 +56,20 @@ class SimSource:
 
 def render_id(sim_id: str, index: int, negative: bool) -> str:
     return f"{sim_id}-r{index:04d}{'-neg' if negative else ''}"
+
+
+def _render_key(sim_id: str, index: int) -> tuple[str, str, int]:
+    """The key of sequence ``index`` of simulation ``sim_id`` (:mod:`pourgen.rng`)."""
+    return ("render", sim_id, index)
+
+
+def render_generator(params: dict[str, Any]) -> np.random.Generator:
+    """The generator a render job (its ``params``, as :func:`plan_renders` makes them)
+    draws its variables from: the job's seed, derived by the plan from the dataset seed
+    under the job's key, taken under that key once more. Both steps are here, the one
+    place that seeds renders, and together they give every seed the variables it has
+    always drawn."""
+    return generator(params["seed"], *_render_key(params["sim_id"], params["index"]))
 
 
 def plan_jobs(config: DatasetConfig) -> list[Job]:
@@ -120,7 +136,7 @@ def plan_renders(seed: int, render: RenderConfig, sims: list[SimSource]) -> list
             jobs.append(Job(
                 key=f"render:{rid}", kind="render", record=f"renders/{rid}",
                 params={"render_id": rid, "sim_id": source.sim_id, "sim_dir": source.sim_dir, "index": k,
-                        "negative": negative, "seed": derive_seed(seed, "render", source.sim_id, k),
+                        "negative": negative, "seed": derive_seed(seed, *_render_key(source.sim_id, k)),
                         "render": config, "variables": specs},
                 deps=(source.job,) if source.job else (),
             ))

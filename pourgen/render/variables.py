@@ -324,7 +324,7 @@ def sample_render_variables(rng: np.random.Generator, viewpoints: str = "all",
     if viewpoints not in space.VIEWPOINT_SUBSETS:
         raise UserError(f"viewpoints {viewpoints!r} must be one of {', '.join(space.VIEWPOINT_SUBSETS)}")
     pool = space.VIEWPOINT_SUBSETS[viewpoints]
-    rng.random()  # the first number of a sequence's stream is unused: the others keep their values
+    rng.random()  # not used (the plan picks negatives): drawn so that each seed keeps its variables
     viewpoint = int(pool[int(rng.integers(len(pool)))])
     video = int(rng.integers(space.BACKGROUND_VIDEOS))
     pourer = int(rng.integers(space.POURER_TEXTURES))

@@ -27,6 +27,26 @@ def test_plan_is_deterministic_and_complete():
     assert all(r.deps == (f"simulate:{r.params['sim_id']}",) for r in renders)
 
 
+def test_a_seed_draws_the_same_render_seeds_and_variables_in_every_version():
+    """Pinned: a dataset seed's render jobs keep their seeds, negatives and variables, so a
+    sequence deleted and redone, or a dataset extended later, matches the ones made before."""
+    from pourgen.config import RenderConfig
+    from pourgen.pipeline.plan import SimSource, plan_renders, render_generator
+    from pourgen.render.variables import sample_render_variables
+
+    config = RenderConfig(renders_per_sim=3, negative_share=0.34)
+    jobs = plan_renders(5, config, [SimSource("cup-bowl-f60-slow", "sims/cup-bowl-f60-slow")])
+    assert [j.params["seed"] for j in jobs] == [7351961066831363690, 673085777006735538, 1799873724682023674]
+    assert [j.params["negative"] for j in jobs] == [True, False, False]
+    drawn = [sample_render_variables(render_generator(j.params), config.viewpoints, j.params["variables"],
+                                     j.params["negative"]) for j in jobs]
+    assert [(v.viewpoint, v.background_video, v.pourer_texture, v.target_texture, v.reflectivity, v.ior, v.table,
+             round(v.exposure_ev, 6)) for v in drawn] == [(41, 3, 2, 5, 0.2, 1.1, 1, -0.232204),
+                                                          (10, 0, 0, 0, 0.0, 1.2, 2, -0.036249),
+                                                          (31, 1, 4, 4, 0.2, 1.1, 2, 0.563448)]
+    assert [v.negative for v in drawn] == [True, False, False]
+
+
 def test_seed_changes_render_seeds_only_where_it_should():
     base = load_config(DatasetConfig, None, ['variants=["cup-bowl-*"]', "render.renders_per_sim=4"])
     other = load_config(DatasetConfig, None, ['variants=["cup-bowl-*"]', "render.renders_per_sim=4", "seed=1"])
