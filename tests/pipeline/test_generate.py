@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from tiny_dataset import generate, tiny_config  # tests/pipeline; the `reference` fixture is in conftest.py
+from tiny_dataset import TINY_RENDER, generate, tiny_config  # tests/pipeline; the `reference` fixture is in conftest.py
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -121,14 +121,7 @@ name = "tiny-ior"
 seed = 5
 [sim]
 from = "{source}"
-[render]
-width = 96
-height = 72
-renders_per_sim = 3
-negative_share = 0.34
-viewpoints = "paper"
-ior = 1.45
-"""
+""" + TINY_RENDER + "ior = 1.45\n"
 
 
 @pytest.fixture(scope="module")

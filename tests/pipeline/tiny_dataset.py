@@ -8,6 +8,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+# The [render] section, shared by the configs that render the tiny dataset's simulation again.
+TINY_RENDER = """[render]
+width = 96
+height = 72
+renders_per_sim = 3
+negative_share = 0.34
+viewpoints = "paper"
+frame_stride = 1
+"""
 TINY = """
 name = "tiny"
 seed = 5
@@ -17,14 +26,7 @@ preset = "test"
 duration_s = 0.4
 fps = 10
 checkpoint_every = 2
-[render]
-width = 96
-height = 72
-renders_per_sim = 3
-negative_share = 0.34
-viewpoints = "paper"
-frame_stride = 1
-"""
+""" + TINY_RENDER
 
 
 def tiny_config(tmp_path: Path, text: str = TINY) -> Path:
