@@ -187,4 +187,6 @@ VALIDATION_CASES = {
     "poiseuille": "gravity-driven channel flow between plates against the analytic parabola",
     "laplace": "a drop at rest without gravity: pressure jump against Laplace's 2 sigma / R, spurious currents",
     "capillary-wave": "a standing capillary-gravity wave: frequency against omega^2 = g k + sigma k^3 / rho",
+    "falling-jet": "water fed through a nozzle: radius against continuity, centre line against the parabola, "
+                   "with and without parcels",
 }

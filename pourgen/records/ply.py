@@ -147,13 +147,15 @@ def _trimesh_triangles(path: Path) -> PlyMesh:
 
 
 #: a parcels/NNNNN.ply vertex: world position (m), velocity (m/s), mass (kg), id, the id
-#: of the parcel before it in its stream (-1: none), age (s)
+#: of the parcel before it in its stream (-1: none), age (s), the e-foldings its thread to
+#: that parcel has grown towards breakup (:data:`pourgen.sim.parcel_mesh.BREAKUP_GROWTHS`)
 PARCEL_PROPERTIES = (("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("vx", "<f4"), ("vy", "<f4"),
-                     ("vz", "<f4"), ("mass", "<f4"), ("id", "<i4"), ("prev", "<i4"), ("age", "<f4"))
+                     ("vz", "<f4"), ("mass", "<f4"), ("id", "<i4"), ("prev", "<i4"), ("age", "<f4"),
+                     ("growth", "<f4"))
 _PARCEL_TYPE_NAMES = {"<f4": "float", "<i4": "int"}
 
 
-def parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s) -> bytes:
+def parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s, growth) -> bytes:
     """A binary little-endian PLY point cloud of parcels (:data:`PARCEL_PROPERTIES`)."""
     n = len(ids)
     rec = np.zeros(n, dtype=list(PARCEL_PROPERTIES))
@@ -161,15 +163,16 @@ def parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s) -> by
     for a, name in enumerate("xyz"):
         rec[name] = pos[:, a]
         rec["v" + name] = vel[:, a]
-    rec["mass"], rec["id"], rec["prev"], rec["age"] = mass_kg, ids, prev, age_s
+    rec["mass"], rec["id"], rec["prev"], rec["age"], rec["growth"] = mass_kg, ids, prev, age_s, growth
     header = ["ply", "format binary_little_endian 1.0", "comment pourgen parcels", f"element vertex {n}"]
     header += [f"property {_PARCEL_TYPE_NAMES[t]} {name}" for name, t in PARCEL_PROPERTIES]
     return ("\n".join(header) + "\n").encode("ascii") + _END + rec.tobytes()
 
 
-def write_parcels_ply(path: Path, position_m, velocity_m_s, mass_kg, ids, prev, age_s) -> None:
+def write_parcels_ply(path: Path, position_m, velocity_m_s, mass_kg, ids, prev, age_s, growth) -> None:
     """Write :func:`parcels_ply_bytes` to ``path``, atomically."""
-    atomic_write_bytes(Path(path), parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s))
+    atomic_write_bytes(Path(path), parcels_ply_bytes(position_m, velocity_m_s, mass_kg, ids, prev, age_s,
+                                                     growth))
 
 
 def read_parcels_ply(path: Path) -> np.ndarray:

@@ -509,7 +509,7 @@ def _surface_1_cell(i, j, k, n, flag: ti.template(), periodic: ti.template()):
             fn = flag[a, b, c]
             if fn == L.GAS:
                 flag[a, b, c] = ti.u8(L.GI)
-            elif fn == L.IG:  # (never IP: a cell is emitted only with no IF neighbour)
+            elif fn == L.IG or fn == L.IP:  # it stays: liquid is filling in beside it
                 flag[a, b, c] = ti.u8(L.INTERFACE)
 
 

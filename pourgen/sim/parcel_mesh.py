@@ -1,21 +1,21 @@
 """The parcels' part of the liquid surface: drops, and streams joined as tubes.
 
 Each parcel (:mod:`pourgen.sim.parcels`) knows the parcel born before it in its stream
-(``prev``). Two consecutive parcels in flight are one unbroken stream while the thread
-between them has not had time to pinch off: the Rayleigh-Plateau breakup time of a
-liquid thread of radius r,
+(``prev``). Two consecutive parcels in flight are one unbroken stream until the thread
+between them pinches off: its fastest-growing Rayleigh-Plateau (varicose) mode grows at
 
-    t_b(r) = ln(r / delta_0) / omega_max,
-    omega_max = sqrt(sigma / (rho r^3)) / (sqrt(8) + 6 Oh),  Oh = mu / sqrt(rho sigma r)
+    omega_max(r) = sqrt(sigma / (rho r^3)) / (sqrt(8) + 6 Oh),  Oh = mu / sqrt(rho sigma r)
 
-(the fastest-growing varicose mode, with the viscous correction, Eggers & Villermaux 2008),
-with ln(r / delta_0) = :data:`BREAKUP_GROWTHS` e-foldings from the disturbance to the
+(with the viscous correction, Eggers & Villermaux 2008), and the thread breaks once it
+has grown ln(r / delta_0) = :data:`BREAKUP_GROWTHS` e-foldings from the disturbance to the
 radius (7: disturbances a thousandth of the radius, what laboratory jets show). The
 thread's radius comes from continuity: the volume the segment carries over its length,
-r = sqrt(V / (pi L)). The segment is drawn while the younger parcel's age is under
-t_b(r): a stretched thread is thinner and breaks sooner. A water thread 6 mm across holds
-for about 0.38 s (the 0.4-0.6 s measured for 6-8 mm streams), one 2 mm across for
-0.07 s. Without surface tension a thread does not break up and stays joined.
+r = sqrt(V / (pi L)). The solver sums the growth step by step as the thread thins
+(``growth``, :func:`pourgen.sim.parcels.pull_threads`); a segment is drawn while its
+growth is under BREAKUP_GROWTHS. At a constant radius that is the breakup time
+t_b(r) = BREAKUP_GROWTHS / omega_max(r): a water thread 6 mm across holds for about
+0.38 s (the 0.4-0.6 s measured for 6-8 mm streams), one 2 mm across for 0.07 s. Without
+surface tension a thread does not break up and stays joined.
 
 Volume: a parcel in a stream gives its volume to its segments in equal shares (an end of
 a stream keeps a share as a drop at its end, so a two-parcel stream is two half drops
@@ -56,9 +56,9 @@ def breakup_time_s(radius_m, density_kg_m3: float, surface_tension_n_m: float,
     return BREAKUP_GROWTHS / omega
 
 
-def stream_segments(parcels: dict, density_kg_m3: float, surface_tension_n_m: float,
-                    viscosity_m2_s: float) -> np.ndarray:
-    """(S, 2) slot pairs (younger, older) of consecutive parcels still one stream."""
+def stream_segments(parcels: dict) -> np.ndarray:
+    """(S, 2) slot pairs (younger, older) of consecutive parcels still one stream (the
+    younger's thread grown under BREAKUP_GROWTHS)."""
     ids = np.asarray(parcels["id"])
     if len(ids) < 2:
         return np.zeros((0, 2), dtype=np.int64)
@@ -67,18 +67,13 @@ def stream_segments(parcels: dict, density_kg_m3: float, surface_tension_n_m: fl
     if not pairs:
         return np.zeros((0, 2), dtype=np.int64)
     pairs = np.asarray(pairs, dtype=np.int64)
-    pos, vol = parcels["position_m"], parcels["volume_m3"]
+    pos = parcels["position_m"]
     length = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1)
-    volume = 0.5 * (vol[pairs[:, 0]] + vol[pairs[:, 1]])
-    radius = np.sqrt(volume / (math.pi * np.maximum(length, 1e-12)))
-    age = parcels["age_s"][pairs[:, 0]]
-    keep = (length > 0) & (age < breakup_time_s(radius, density_kg_m3, surface_tension_n_m,
-                                                 viscosity_m2_s))
+    keep = (length > 0) & (np.asarray(parcels["growth"])[pairs[:, 0]] < BREAKUP_GROWTHS)
     return pairs[keep]
 
 
-def parcel_mesh(parcels: dict, density_kg_m3: float, surface_tension_n_m: float,
-                viscosity_m2_s: float) -> trimesh.Trimesh:
+def parcel_mesh(parcels: dict) -> trimesh.Trimesh:
     """The parcels as drops and stream tubes, world metres (no faces when none fly)."""
     liquid = np.asarray(parcels["volume_m3"]) > 0  # (a deficit parcel carries no liquid)
     parcels = {k: np.asarray(v)[liquid] for k, v in parcels.items()}
@@ -87,7 +82,7 @@ def parcel_mesh(parcels: dict, density_kg_m3: float, surface_tension_n_m: float,
     n = len(pos)
     if n == 0:
         return trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64))
-    seg = stream_segments(parcels, density_kg_m3, surface_tension_n_m, viscosity_m2_s)
+    seg = stream_segments(parcels)
     degree = np.bincount(seg.reshape(-1), minlength=n) if len(seg) else np.zeros(n, dtype=np.int64)
     # shares: a stream's end keeps one for its drop, a lone parcel is all drop
     shares = np.where(degree == 1, 2, np.maximum(degree, 1))

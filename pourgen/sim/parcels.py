@@ -14,17 +14,18 @@ Where parcels are born (the rules, both decided in the step's conversion kernel)
 * **the stream rule**: in the open air (outside every container's cavity cylinder,
   :meth:`pourgen.sim.solver.FreeSurfaceLBM.add_container`; a pour also registers the
   table's spill layer; without containers there is no open air), an interface cell with
-  liquid in it and no wall neighbour is marked ``IP`` after the stream-collide and
-  emitted whole, unless a neighbour is turning fluid this step (it would face gas). The
-  fluid behind it becomes interface and goes the next step: liquid in flight leaves the
-  grid a cell layer a step, within a few steps of leaving the lip. In the open air
-  the liquid is a stream 1-2 cells across, which the grid does not resolve: kept there
-  it breaks into cell-sized lumps. Emitting only the cells with no fluid neighbour left
-  the thicker lumps on the grid (cup-bowl-f90-fast, quick, 4 s: a median of 14 airborne
-  pieces with 55 % in the largest, against 5 and 68 % without parcels; docs/pours.md
-  has what each rule does). Inside a container (a splash in the bowl, a film in the
-  cup) and on walls (a film, a drop, the liquid running over the lip) the grid keeps its
-  liquid.
+  liquid in it that does not rest on a wall (no solid among its five neighbours below)
+  is marked ``IP`` after the stream-collide and emitted whole, filling or not. Where a
+  cell turning fluid beside it stays (it rests on a wall, or lies in a container), the
+  mark is taken back (:func:`pourgen.sim.kernels.surface_1`): that cell would face gas.
+  The fluid behind an emitted cell becomes interface and goes the next step: liquid in
+  flight leaves the grid a cell layer a step, within a few steps of leaving the lip. In
+  the open air the liquid is a stream 1-2 cells across, which the grid does not
+  resolve: kept there it breaks into cell-sized lumps, and a film held on the outside
+  of a tipped cup drips off it in drops. Inside a container (a splash in the bowl, a
+  film in the cup) and on a wall beneath it (a drop on the table, the liquid on top of
+  the lip) the grid keeps its liquid. docs/pours.md has what each rule does
+  (cup-bowl-f90-fast, quick, 4 s).
 * **the stranded rule**: mass that a cell turning to gas must hand on, with no liquid
   neighbour to take it (before, it stayed in the gas cell, in mid-air, until liquid
   passed by), anywhere in the grid. That includes a deficit (an emptied cell's mass
@@ -39,10 +40,12 @@ parcel per cell. A parcel has an id and the id of the last parcel born within tw
 of where it is born (the one before it in its stream, or -1): the chain the surface joins
 into a tube (:mod:`pourgen.sim.parcel_mesh`).
 
-How they fly and where they merge back: ballistically under gravity (the exact step of
-constant acceleration; no air drag, which changes a 5 mm drop's speed by under 1 % over
-a 20 cm fall), tested against the grid's flags along the way in quarter-cell samples. A
-parcel gives its mass and momentum back to the first cell on its path that holds
+How they fly and where they merge back: under gravity and, while a parcel's thread to
+the one before it is unbroken, that thread's pull (its tension and extensional
+viscosity, :func:`pull_threads`: what holds a real stream together), in the exact step
+of constant acceleration; no air drag, which changes a 5 mm drop's speed by under 1 %
+over a 20 cm fall. The path is tested against the grid's flags along the way in
+quarter-cell samples. A parcel gives its mass and momentum back to the first cell on its path that holds
 liquid (fluid or interface), or, when its path meets a wall (a container, the table, the
 domain's edge), to the last open cell before the wall: a gas cell there becomes an
 interface cell holding the parcel (a drop on the wall, which the stream-collide keeps
@@ -63,6 +66,7 @@ import taichi as ti
 from pourgen.sim import kernels as K
 from pourgen.sim import lattice as L
 from pourgen.sim import tiles as T
+from pourgen.sim.parcel_mesh import BREAKUP_GROWTHS
 
 #: containers whose cavity cylinders stop the stream rule (the pourer and the target)
 MAX_CONTAINERS = 4
@@ -84,8 +88,10 @@ class ParcelSet:
     (i, j, k) spans [i, i + 1) on each axis), ``vel`` (3,) cells a step, ``mass`` lattice
     mass (1 = a full cell at atmospheric density), ``pid`` its id, ``prev`` the id of the
     parcel before it in its stream (-1: none), ``born`` the step it was born in, and
-    ``dest`` the padded linear cell it lands in this step (-1: still flying), ``weight``
-    scratch for its birth. The slots
+    ``dest`` the padded linear cell it lands in this step (-1: still flying), ``growth``
+    the e-foldings the Rayleigh-Plateau mode of the thread to ``prev`` has grown (it is
+    broken from :data:`BREAKUP_GROWTHS` on), ``acc`` the thread's pull this step (cells
+    a step^2), ``weight`` scratch for its birth. Slots hold ids in increasing order. The slots
     0 .. count[0] - 1 are in use. ``last``: (X, Y, Z) int32, the id of the last parcel
     born in each cell (-1: none). The births of a step are staged in ``e_*``."""
 
@@ -100,8 +106,11 @@ class ParcelSet:
         self.e_cell, self.e_order, self.e_slot = (ti.field(ti.i32) for _ in range(3))
         self.e_mass, self.weight = ti.field(ti.f32), ti.field(ti.f32)
         self.e_vel = ti.Vector.field(3, ti.f32)
+        self.growth = ti.field(ti.f32)
+        self.acc = ti.Vector.field(3, ti.f32)
         for f in (self.pos, self.vel, self.mass, self.pid, self.prev, self.born, self.dest,
-                  self.e_cell, self.e_order, self.e_slot, self.e_mass, self.weight, self.e_vel):
+                  self.e_cell, self.e_order, self.e_slot, self.e_mass, self.weight, self.e_vel,
+                  self.growth, self.acc):
             fb.dense(ti.i, p).place(f)
         # counters: parcels in use, births staged, next id, births refused (store full),
         # parcels born in the last step
@@ -135,23 +144,37 @@ def inside_container(i, j, k, cont: ti.template()):
 
 
 @ti.func
+def rests_on_wall(i, j, k, n, flag: ti.template(), periodic: ti.template()):
+    """Is there a wall among padded cell (i, j, k)'s five lattice neighbours below it?"""
+    held = False
+    for q in ti.static(range(1, 19)):
+        if ti.static(K._C[q][2] == -1):
+            a, b, c = K.nb(i, j, k, K._C[q][0], K._C[q][1], K._C[q][2], n, periodic)
+            if (flag[a, b, c] & L.SOLID) != 0:
+                held = True
+    return held
+
+
+@ti.func
+def in_the_stream(i, j, k, n, flag: ti.template(), cont: ti.template(), periodic: ti.template()):
+    """Is padded cell (i, j, k) where liquid leaves the grid (the stream rule): in the open
+    air and not resting on a wall?"""
+    return not inside_container(i, j, k, cont) and not rests_on_wall(i, j, k, n, flag, periodic)
+
+
+@ti.func
 def mark_stream_cell(i, j, k, n, flag: ti.template(), mass: ti.template(), phi: ti.template(),
                      f: ti.template(), g, ps: ti.template(), periodic: ti.template()):
     """The stream rule at one cell, after the stream-collide: an interface cell staying
-    interface, with mass, no wall neighbour and none turning fluid, in the open air, is
-    marked IP (its neighbours read the same wall, liquid and conversion bits before and
-    after the mark: the result does not depend on the order cells are visited). Its
+    interface or turning fluid, with mass, not resting on a wall, in the open air, is
+    marked IP (its neighbours read the same wall and liquid bits before and after the
+    mark: the result does not depend on the order cells are visited). Its
     parcel's velocity is the fill-weighted mean of its own and its liquid neighbours' (in
     ``ps.cell_u``): a surface cell's own velocity scatters across a stream a cell or two
     thick."""
-    if flag[i, j, k] == L.INTERFACE and mass[i, j, k] > 0.0:
-        held = False
-        for q in ti.static(range(1, 19)):
-            a, b, c = K.nb(i, j, k, K._C[q][0], K._C[q][1], K._C[q][2], n, periodic)
-            fn = flag[a, b, c]
-            if (fn & L.SOLID) != 0 or fn == L.IF:
-                held = True
-        if not held and not inside_container(i, j, k, ps.containers):
+    fl = flag[i, j, k]
+    if (fl == L.INTERFACE or fl == L.IF) and mass[i, j, k] > 0.0:
+        if in_the_stream(i, j, k, n, flag, ps.containers, periodic):
             flag[i, j, k] = ti.u8(L.IP)
             w = phi[i, j, k]
             _, u = K.fluid_velocity(K.load19(f, i, j, k), g)
@@ -244,6 +267,7 @@ def admit_births(ps: ti.template(), step_no, mass: ti.template(), mark: ti.templ
                     ps.pid[slot] = first_id + made
                     ps.prev[slot] = prev
                     ps.born[slot] = step_no
+                    ps.growth[slot] = 0.0
                     ps.dest[slot] = -1
                     made += 1
                 else:
@@ -276,6 +300,67 @@ def admit_births(ps: ti.template(), step_no, mass: ti.template(), mark: ti.templ
 
 
 @ti.func
+def _slot_of(ps: ti.template(), pid, n):
+    """The slot holding parcel id ``pid`` among slots 0 .. n - 1 (ids increase with the
+    slot), or -1."""
+    lo, hi = 0, n - 1
+    found = -1
+    while lo <= hi and found < 0:
+        mid = (lo + hi) // 2
+        v = ps.pid[mid]
+        if v == pid:
+            found = mid
+        elif v < pid:
+            lo = mid + 1
+        else:
+            hi = mid - 1
+    return found
+
+
+@ti.func
+def pull_threads(ps: ti.template(), sigma, nu):
+    """The threads between consecutive parcels of a stream, one step (a serial top-level
+    loop): each unbroken thread grows its breakup mode and pulls its two ends together.
+
+    A thread of radius r (continuity: the volume it carries over its length, as the
+    surface draws it, :mod:`pourgen.sim.parcel_mesh`) breaks up when its fastest
+    Rayleigh-Plateau mode has grown BREAKUP_GROWTHS e-foldings, at the rate
+    omega = sqrt(sigma / (rho r^3)) / (sqrt(8) + 6 Oh), Oh = mu / sqrt(rho sigma r)
+    (Eggers & Villermaux 2008), summed step by step as the thread thins. Until then it
+    carries the tension of a liquid thread, pi r sigma (its surface's 2 pi r sigma less
+    the Laplace pressure sigma / r over its section), and resists stretching with
+    Trouton's extensional viscosity, 3 mu pi r^2 (du/ds): what holds a real stream
+    together while it falls, bends it straight and pulls a free end back. A thread
+    shorter than its radius is a blob: no pull. Lattice units (density 1); without
+    surface tension a thread never breaks and pulls with its viscosity only."""
+    for _ in range(1):
+        n = ps.counts[ParcelSet.IN_USE]
+        for p in range(n):
+            ps.acc[p] = ti.Vector([0.0, 0.0, 0.0])
+        for p in range(n):
+            q = -1
+            if ps.prev[p] >= 0 and ps.growth[p] < BREAKUP_GROWTHS and ps.mass[p] > 0.0:
+                q = _slot_of(ps, ps.prev[p], n)
+            if q >= 0 and ps.mass[q] > 0.0:
+                d = ps.pos[q] - ps.pos[p]
+                length = d.norm()
+                volume = 0.5 * (ps.mass[p] + ps.mass[q])
+                r = ti.sqrt(volume / (3.14159265 * ti.max(length, 1e-6)))
+                if sigma > 0.0:
+                    oh = nu / ti.sqrt(sigma * r)
+                    ps.growth[p] += ti.sqrt(sigma / (r * r * r)) / (2.8284271 + 6.0 * oh)
+                if ps.growth[p] < BREAKUP_GROWTHS and length > r:
+                    e = d / length
+                    inv_m = 1.0 / ps.mass[p] + 1.0 / ps.mass[q]
+                    du = (ps.vel[q] - ps.vel[p]).dot(e)  # > 0: the thread is being stretched
+                    drag = 3.0 * nu * 3.14159265 * r * r / length
+                    # (explicit: at most half the stretching rate taken away in a step)
+                    pull = 3.14159265 * r * sigma + ti.min(drag, 0.5 / inv_m) * du
+                    ps.acc[p] += (pull / ps.mass[p]) * e
+                    ps.acc[q] -= (pull / ps.mass[q]) * e
+
+
+@ti.func
 def _wrap_cell(c, n, periodic: ti.template()):
     """Padded cell index of a sample (clamped into the padding, wrapped on periodic axes)."""
     out = ti.Vector([0, 0, 0])
@@ -298,7 +383,7 @@ def fly(ps: ti.template(), flag: ti.template(), g, periodic: ti.template()):
     for p in range(ps.counts[ParcelSet.IN_USE]):
         x = ps.pos[p]
         v = ps.vel[p]
-        acc = ti.Vector([0.0, 0.0, -g])
+        acc = ti.Vector([0.0, 0.0, -g]) + ps.acc[p]
         d = v + 0.5 * acc
         span = ti.max(ti.abs(d[0]), ti.max(ti.abs(d[1]), ti.abs(d[2])))
         samples = ti.min(ti.max(ti.cast(ti.ceil(span / SAMPLE_CELLS), ti.i32), 1), MAX_SAMPLES)
@@ -334,7 +419,10 @@ def fly(ps: ti.template(), flag: ti.template(), g, periodic: ti.template()):
                                 stopped = (fn & (L.FLUID | L.INTERFACE)) != 0
                     dest = (at[0] * shape[1] + at[1]) * shape[2] + at[2]
                     break
-                if fc & (L.FLUID | L.INTERFACE):
+                if (fc & (L.FLUID | L.INTERFACE)) != 0 and not in_the_stream(c[0], c[1], c[2], n, flag,
+                                                                             ps.containers, periodic):
+                    # (the stream's own cells leave the grid within a step or two: a parcel
+                    # landing there would be sent off again, so it flies on with them)
                     dest = (c[0] * shape[1] + c[1]) * shape[2] + c[2]
                     break
                 last = c
@@ -418,6 +506,7 @@ def deposit(ps: ti.template(), f: ti.template(), flag: ti.template(), bulk: ti.t
                     ps.pid[w] = ps.pid[p]
                     ps.prev[w] = ps.prev[p]
                     ps.born[w] = ps.born[p]
+                    ps.growth[w] = ps.growth[p]
                 ps.dest[w] = -1
                 w += 1
         ps.counts[ParcelSet.IN_USE] = w

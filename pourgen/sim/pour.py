@@ -282,20 +282,20 @@ class _Run:
         from pourgen.sim.lattice import CELL_SOLID
 
         parcels = self.solver.parcels() if parcels is None else parcels
-        s, liq = self.solver, self.liquid
+        s = self.solver
         grid = liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
                               solid=s.cell_types() == CELL_SOLID,
                               upsample=self.preset.surface_upsample)
         if not len(parcels["id"]):
             return grid
-        drops = parcel_mesh(parcels, liq.density_kg_m3, liq.surface_tension_n_m, liq.viscosity_m2_s)
+        drops = parcel_mesh(parcels)
         return trimesh.util.concatenate([m for m in (grid, drops) if len(m.faces)])
 
     def write_parcels(self, parcels: dict, path: Path) -> None:
         """parcels/NNNNN.ply: the parcels in flight (records.ply.PARCEL_PROPERTIES)."""
         mass = parcels["volume_m3"] * self.liquid.density_kg_m3
         write_parcels_ply(path, parcels["position_m"], parcels["velocity_m_s"], mass, parcels["id"],
-                          parcels["prev"], parcels["age_s"])
+                          parcels["prev"], parcels["age_s"], parcels["growth"])
 
 
 @dataclass(frozen=True)

@@ -60,6 +60,7 @@ except ImportError as exc:  # pragma: no cover - depends on the install
     raise UserError("the solver needs taichi: pip install 'pourgen[sim]'") from exc
 
 from pourgen.sim import curvature as C  # noqa: E402  (after the taichi check)
+from pourgen.sim import inflow as I  # noqa: E402
 from pourgen.sim import kernels as K  # noqa: E402
 from pourgen.sim import parcels as P  # noqa: E402
 from pourgen.sim import step as S  # noqa: E402
@@ -90,10 +91,11 @@ CELL_ORDER = (0,) + tuple(range(1, L.Q, 2)) + tuple(range(2, L.Q, 2))
 __all__ = ["FreeSurfaceLBM", "SimulationBlowUp", "ensure_taichi"]
 
 #: a parcel's fields in a state dict (parcels.ParcelSet's names), and none of them
-_PARCEL_KEYS = ("pos", "vel", "mass", "pid", "prev", "born")
+_PARCEL_KEYS = ("pos", "vel", "mass", "pid", "prev", "born", "growth")
 _NO_PARCELS = {"pos": np.zeros((0, 3), np.float32), "vel": np.zeros((0, 3), np.float32),
                "mass": np.zeros(0, np.float32), "pid": np.zeros(0, np.int32),
-               "prev": np.zeros(0, np.int32), "born": np.zeros(0, np.int32)}
+               "prev": np.zeros(0, np.int32), "born": np.zeros(0, np.int32),
+               "growth": np.zeros(0, np.float32)}
 _STATE_KEYS = ("f", "flag", "mass", "massex", "phi", "rho", "obst", "bulk", "wall_u", "steps",
                "mass0", "shape")
 
@@ -237,6 +239,8 @@ class FreeSurfaceLBM:
         self._static_solid = np.zeros(self.shape, dtype=bool)
         self._moving: dict = {}
         self._containers: list = []  # (obstacle name or None, pose, radius_m, z_lo_m, z_hi_m)
+        self._inflows: list = []  # (padded linear cells int32, lattice velocity), in order
+        self._injected = 0.0  # lattice mass the inflows have added
 
     # ------------------------------------------------------------------ scene building
     @property
@@ -313,6 +317,33 @@ class FreeSurfaceLBM:
         occ = ti.ndarray(ti.u8, shape=grid.occupancy.shape)
         occ.from_numpy(grid.occupancy.astype(np.uint8))
         self._moving[name] = _Moving(grid=grid, occ=occ, code=code, pose=pose, pose_step=0)
+
+    def add_inflow(self, centre_m, radius_m: float, velocity_m_s) -> None:
+        """A nozzle feeding liquid at ``velocity_m_s`` (along one axis) through a disc of
+        ``radius_m`` centred at ``centre_m`` (world), with its solid cap and ring
+        (:mod:`pourgen.sim.inflow`). The mass check counts what flows in."""
+        self._require_setup("add_inflow")
+        disc, solid = I.nozzle_cells(self.shape, self.origin_m, self.units.dx_m, centre_m,
+                                     radius_m, velocity_m_s)
+        self._static_solid |= solid
+        padded = np.argwhere(disc) + 1
+        p = self.shape[1] + 2, self.shape[2] + 2
+        cells = ((padded[:, 0] * p[0] + padded[:, 1]) * p[1] + padded[:, 2]).astype(np.int32)
+        u = self.units.to_lattice_velocity(np.asarray(velocity_m_s, dtype=np.float64))
+        self._inflows.append((cells, tuple(float(x) for x in u)))
+
+    def inflow_mass(self) -> float:
+        """Lattice mass the inflows have fed in so far (float64)."""
+        return self._injected
+
+    def _feed(self) -> None:
+        for cells, u in self._inflows:
+            ts = self._fields.tiles
+            self._injected += I.apply_inflow(self._f[self._cur], self._flag, self._bulk, self._mass,
+                                             self._phi, self._rho, cells, u,
+                                             ts.mark if self.tile else self._flag,
+                                             ts.size if self.tile else self._flag,
+                                             self.periodic, bool(self.tile))
 
     def add_container(self, radius_m: float, z_lo_m: float, z_hi_m: float, obstacle: str | None = None,
                       pose_4x4=None) -> None:
@@ -464,6 +495,7 @@ class FreeSurfaceLBM:
         per = self.periodic
         tension = self._sigma > 0.0
         for _ in range(int(n)):
+            self._feed()
             src, dst = self._f[self._cur], self._f[1 - self._cur]
             if tension:
                 C.interface_curvature(self._flag, self._phi, self._normal, self._curv,
@@ -490,6 +522,8 @@ class FreeSurfaceLBM:
         tau0, les_c, g, sigma = self._tau0, self._les_c, self._g, self._sigma
         kernels = [None, None]
         for _ in range(n):
+            if self._inflows:
+                self._feed()
             kern = kernels[self._cur]
             if kern is None:
                 kern = kernels[self._cur] = self._tiled_step()
@@ -520,7 +554,7 @@ class FreeSurfaceLBM:
 
     def _check_mass(self) -> None:
         m = self.total_mass()
-        m0 = self._mass0
+        m0 = self._mass0 + self._injected
         if not math.isfinite(m) or (m0 > 0 and abs(m - m0) > MASS_RUNAWAY * m0):
             raise SimulationBlowUp(
                 f"simulation blew up at step {self.steps} (t = {self.time_s:.4g} s): total "
@@ -635,7 +669,9 @@ class FreeSurfaceLBM:
         """The parcels in flight, in SI: ``position_m`` (N, 3) world, ``velocity_m_s`` (N, 3),
         ``volume_m3`` (N,) at atmospheric density (mass * dx^3, as
         :meth:`liquid_volume_m3`), ``id`` and ``prev`` (N,) int (the parcel before it in
-        its stream, -1 none), ``age_s`` (N,) since its birth; in slot order."""
+        its stream, -1 none), ``age_s`` (N,) since its birth, ``growth`` (N,) e-foldings
+        of the breakup mode of its thread to ``prev`` (broken from
+        :data:`pourgen.sim.parcel_mesh.BREAKUP_GROWTHS`); in slot order."""
         self._start()
         a = self._parcel_arrays()
         u = self.units
@@ -646,6 +682,7 @@ class FreeSurfaceLBM:
             "id": a["pid"].astype(np.int64),
             "prev": a["prev"].astype(np.int64),
             "age_s": u.to_si_time(self.steps - a["born"].astype(np.int64)),
+            "growth": a["growth"].astype(np.float64),
         }
 
     def liquid_volume_m3(self) -> float:
@@ -711,6 +748,8 @@ class FreeSurfaceLBM:
             "mass0": np.array(self._mass0, dtype=np.float64),
             "shape": np.array(self.shape, dtype=np.int64),
         }
+        if self._inflows:
+            d["inflow/injected"] = np.array(self._injected, dtype=np.float64)
         for name, mv in self._moving.items():
             d[f"pose/{name}"] = mv.pose.copy()
             d[f"pose_step/{name}"] = np.array(mv.pose_step, dtype=np.int64)
@@ -758,6 +797,7 @@ class FreeSurfaceLBM:
         self._bad.fill(_NO_BLOW_UP)
         self.steps = int(d["steps"])
         self._mass0 = float(d["mass0"])
+        self._injected = float(d.get("inflow/injected", 0.0))
         for name, mv in self._moving.items():
             mv.pose = np.asarray(d[f"pose/{name}"], dtype=np.float64)
             mv.pose_step = int(d[f"pose_step/{name}"])

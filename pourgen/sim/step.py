@@ -98,6 +98,7 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
         T.each_active_cell(surface_3, n, mark, tiles, count, size, loop3d)
         if ti.static(parcels):
             P.admit_births(ps, iprm[0], mass, mark, size, periodic)
+            P.pull_threads(ps, fprm[3], (fprm[0] - 0.5) / 3.0)
             P.fly(ps, flag, fprm[2], periodic)
             P.deposit(ps, fdst, flag, bulk, mass, massex, phi, rho, mark, size, periodic)
         T.rebuild_list(mark, tiles, count)

@@ -16,6 +16,9 @@ Cases (``run_case(case, out_dir, size="small"|"full", arch=...)``):
   against Laplace's 2 sigma / R, and the spurious currents around it.
 * ``capillary-wave``: a standing capillary-gravity wave on a deep layer; its frequency
   against the linear dispersion relation omega^2 = (g k + sigma k^3 / rho) tanh(k h).
+* ``falling-jet``: water fed through a nozzle falls: a vertical jet's radius against
+  continuity, a horizontal jet's centre line against the parabola, with and without
+  parcels (:mod:`pourgen.sim.falling_jet`).
 
 The free-surface cases run with water's surface tension, 0.072 N/m (``Units``' default,
 as in a pour), its walls a neutral 90 degree contact (:mod:`pourgen.sim.curvature`);
@@ -36,7 +39,8 @@ import numpy as np
 
 from pourgen.errors import UserError
 
-CASES = ("still-water", "sloshing", "dam-break", "poiseuille", "laplace", "capillary-wave")
+CASES = ("still-water", "sloshing", "dam-break", "poiseuille", "laplace", "capillary-wave",
+         "falling-jet")
 SIZES = ("small", "full")
 
 #: Martin, J. C. & Moyce, W. J. (1952). Part IV. An experimental study of the collapse of
@@ -59,13 +63,20 @@ def run_case(case: str, out_dir: Path, size: str = "small", arch: str = "auto") 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     fn = {"still-water": _still_water, "sloshing": _sloshing, "dam-break": _dam_break,
-          "poiseuille": _poiseuille, "laplace": _laplace, "capillary-wave": _capillary_wave}[case]
+          "poiseuille": _poiseuille, "laplace": _laplace, "capillary-wave": _capillary_wave,
+          "falling-jet": _falling_jet}[case]
     t0 = time.perf_counter()
     figures, meta = fn(out_dir, size, arch)
     meta.update({"case": case, "size": size, "wall_time_s": time.perf_counter() - t0,
                  "figures": figures})
     (out_dir / "meta.json").write_text(json.dumps(meta, indent=2, default=_jsonable) + "\n")
     return figures
+
+
+def _falling_jet(out: Path, size: str, arch: str):
+    from pourgen.sim import falling_jet
+
+    return falling_jet.run(out, size, arch)
 
 
 def _jsonable(x):

@@ -57,18 +57,20 @@ def test_parcels_round_trip_and_keep_their_layout(tmp_path):
     n = 5
     pos, vel = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
     mass, ids, prev, age = rng.random(n), np.arange(n), np.arange(n) - 1, rng.random(n)
+    growth = 7.0 * rng.random(n)
     path = tmp_path / "p.ply"
-    write_parcels_ply(path, pos, vel, mass, ids, prev, age)
+    write_parcels_ply(path, pos, vel, mass, ids, prev, age, growth)
     data = path.read_bytes()
-    assert data == parcels_ply_bytes(pos, vel, mass, ids, prev, age)
+    assert data == parcels_ply_bytes(pos, vel, mass, ids, prev, age, growth)
     assert data.startswith(b"ply\nformat binary_little_endian 1.0\ncomment pourgen parcels\nelement vertex 5\n"
                            b"property float x\n")
     back = read_parcels_ply(path)
     assert back.dtype.names == tuple(name for name, _ in PARCEL_PROPERTIES)
     np.testing.assert_allclose(back["vy"], vel[:, 1].astype(np.float32))
     np.testing.assert_array_equal(back["prev"], prev)
+    np.testing.assert_allclose(back["growth"], growth.astype(np.float32))
     assert len(read_parcels_ply(_write(tmp_path / "none.ply", parcels_ply_bytes(*[np.zeros((0, 3))] * 2,
-                                                                                  *[np.zeros(0)] * 4)))) == 0
+                                                                                  *[np.zeros(0)] * 5)))) == 0
     with pytest.raises(RecordError, match="bytes for 5 parcels"):
         read_parcels_ply(_write(tmp_path / "cut.ply", data[:-3]))
     with pytest.raises(RecordError, match="not the parcel properties"):

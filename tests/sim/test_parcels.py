@@ -169,3 +169,57 @@ def test_no_liquid_hangs_in_mid_air_when_a_cup_pours():
     assert hanging == 0
     assert drift < 1e-5
     assert _issued(s) > 0, "the stream made parcels"
+
+
+def _thread_pair(s, gap_cells, growth=0.0):
+    """Two parcels of a cell's mass each, at rest, ``gap_cells`` apart along x at the same
+    height high above the pool, the second born after the first (one thread)."""
+    st = s.state_dict()
+    z = s.shape[2] - 4.0
+    st["parcels/pos"] = np.array([[8.5, 7.5, z], [8.5 + gap_cells, 7.5, z]], dtype=np.float32)
+    st["parcels/vel"] = np.zeros((2, 3), np.float32)
+    st["parcels/mass"] = np.ones(2, np.float32)
+    st["parcels/pid"] = np.array([0, 1], np.int32)
+    st["parcels/prev"] = np.array([-1, 0], np.int32)
+    st["parcels/born"] = np.zeros(2, np.int32)
+    st["parcels/growth"] = np.array([0.0, growth], np.float32)
+    counts = st["parcels/counts"].copy()
+    counts[ParcelSet.IN_USE], counts[ParcelSet.NEXT_ID] = 2, 2
+    st["parcels/counts"] = counts
+    s.load_state_dict(st)
+
+
+def test_a_thread_between_parcels_pulls_them_together_and_grows_to_breakup():
+    """Two parcels joined by a thread: the thread's tension pi r sigma (r from continuity)
+    pulls them together, equal and opposite, so their mass centre falls freely; its
+    Rayleigh-Plateau mode grows at omega(r) a step; a broken thread pulls no more."""
+    s = _pool_and_drops([])
+    sigma, nu = s.units.surface_tension_lattice, (s.units.tau - 0.5) / 3.0
+    gap = 4.0
+    _thread_pair(s, gap)
+    steps = 40
+    s.step(steps)
+    st = s.state_dict()
+    pos, growth = st["parcels/pos"].astype(np.float64), st["parcels/growth"]
+    assert len(pos) == 2
+    # the mass centre: no sideways motion, and the same height for both (a free fall)
+    assert np.mean(pos[:, 0]) == pytest.approx(8.5 + gap / 2, abs=1e-4)
+    assert pos[0, 2] == pytest.approx(pos[1, 2], abs=1e-5)
+    # reference: the same step in float64 (tension, Trouton viscosity, growth)
+    x, v, grown = np.array([0.0, gap]), np.zeros(2), 0.0
+    for _ in range(steps):
+        length = x[1] - x[0]
+        r = math.sqrt(1.0 / (math.pi * length))
+        grown += math.sqrt(sigma / r**3) / (math.sqrt(8.0) + 6.0 * nu / math.sqrt(sigma * r))
+        pull = math.pi * r * sigma + min(3.0 * nu * math.pi * r * r / length, 0.25) * (v[1] - v[0])
+        a = np.array([pull, -pull])
+        x, v = x + v + 0.5 * a, v + a
+    assert pos[1, 0] - pos[0, 0] == pytest.approx(x[1] - x[0], abs=1e-4)
+    assert gap - (pos[1, 0] - pos[0, 0]) > 0.01, "pulled together"
+    assert growth[1] == pytest.approx(grown, rel=1e-4)
+
+    s = _pool_and_drops([])
+    _thread_pair(s, gap, growth=7.0)  # (parcel_mesh.BREAKUP_GROWTHS)
+    s.step(steps)
+    pos = s.state_dict()["parcels/pos"]
+    assert pos[1, 0] - pos[0, 0] == pytest.approx(gap, abs=1e-6), "a broken thread does not pull"
