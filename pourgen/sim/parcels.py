@@ -36,9 +36,15 @@ The cells that leave the grid in one step and lie within two cells of each other
 in the order of their cells) make one parcel: their summed mass and momentum (a cell's
 fluid velocity; none for mass that was already stranded in a gas cell) at their mass
 centre, so a stream sheds its whole cross-section a step as one parcel, not a mist of a
-parcel per cell. A parcel has an id and the id of the last parcel born within two cells
-of where it is born (the one before it in its stream, or -1): the chain the surface joins
-into a tube (:mod:`pourgen.sim.parcel_mesh`).
+parcel per cell. Liquid that leaves where the last parcel born nearby (within two cells)
+still is, goes into that parcel (mass, momentum and mass centre summed): a parcel grows
+while it leaves the lip and the next one starts when it has moved on, so that each
+carries the mean momentum of the liquid leaving over a few cells and steps. The liquid
+converging on a lip from its sides would otherwise fly on as parcels that cross and
+fan out as spray, where a real stream's colliding sides merge. A parcel has an id and
+the id of the last parcel born within two cells of where it is born (the one before it
+in its stream, or -1): the chain the surface joins into a tube
+(:mod:`pourgen.sim.parcel_mesh`).
 
 How they fly and where they merge back: under gravity and, while a parcel's thread to
 the one before it is unbroken, that thread's pull (its tension and extensional
@@ -79,6 +85,10 @@ SAMPLE_CELLS = 0.25
 MAX_SAMPLES = 64
 #: the predecessor of a new parcel is the last one born within this many cells
 CHAIN_REACH = 2
+#: ``dest`` of a parcel taking in liquid this step (its sums in pos, vel and weight)
+ACCRETING = -3
+#: a thread's stream: the parcels within this many cells of its younger end
+BUNDLE_REACH = 2.0
 
 
 class ParcelSet:
@@ -249,17 +259,30 @@ def admit_births(ps: ti.template(), step_no, mass: ti.template(), mark: ti.templ
                     if ti.abs(a - i) <= CHAIN_REACH and ti.abs(b - j) <= CHAIN_REACH \
                             and ti.abs(c - k) <= CHAIN_REACH:
                         slot = ps.e_slot[s]
+            prev = -1
+            if slot == -2:  # the one last born near here
+                for da, db, dc in ti.ndrange((-CHAIN_REACH, CHAIN_REACH + 1),
+                                             (-CHAIN_REACH, CHAIN_REACH + 1),
+                                             (-CHAIN_REACH, CHAIN_REACH + 1)):
+                    a, b, c = i + da, j + db, k + dc
+                    if a >= 0 and a < shape[0] and b >= 0 and b < shape[1] and c >= 0 and c < shape[2]:
+                        if ps.last[a, b, c] < first_id:  # (this step's ids are not yet placed)
+                            prev = ti.max(prev, ps.last[a, b, c])
+                if prev >= 0 and ps.e_mass[t] > 0.0:
+                    # still within reach of where it was born: it takes this liquid in
+                    q = _slot_of(ps, prev, first_slot)
+                    if q >= 0 and ps.mass[q] > 0.0:
+                        here = ti.Vector([i + 0.5, j + 0.5, k + 0.5])
+                        if ti.abs(ps.pos[q] - here).max() <= CHAIN_REACH:
+                            slot = q
+                            if ps.dest[q] != ACCRETING:  # its sums, to add to
+                                ps.weight[q] = ps.mass[q]
+                                ps.pos[q] = ps.mass[q] * ps.pos[q]
+                                ps.vel[q] = ps.mass[q] * ps.vel[q]
+                                ps.dest[q] = ACCRETING
             if slot == -2:  # a new parcel, after the one last born near here
                 slot = first_slot + made
                 if slot < ps.capacity:
-                    prev = -1
-                    for da, db, dc in ti.ndrange((-CHAIN_REACH, CHAIN_REACH + 1),
-                                                 (-CHAIN_REACH, CHAIN_REACH + 1),
-                                                 (-CHAIN_REACH, CHAIN_REACH + 1)):
-                        a, b, c = i + da, j + db, k + dc
-                        if a >= 0 and a < shape[0] and b >= 0 and b < shape[1] and c >= 0 and c < shape[2]:
-                            if ps.last[a, b, c] < first_id:  # (this step's ids are not yet placed)
-                                prev = ti.max(prev, ps.last[a, b, c])
                     ps.pos[slot] = ti.Vector([0.0, 0.0, 0.0])
                     ps.vel[slot] = ti.Vector([0.0, 0.0, 0.0])
                     ps.mass[slot] = 0.0
@@ -289,14 +312,15 @@ def admit_births(ps: ti.template(), step_no, mass: ti.template(), mark: ti.templ
         ps.counts[ParcelSet.NEXT_ID] = first_id + made
         ps.counts[ParcelSet.STAGED] = 0
         ps.counts[ParcelSet.BORN] = made
-    for x in range(ps.counts[ParcelSet.BORN]):
-        slot = ps.counts[ParcelSet.IN_USE] - ps.counts[ParcelSet.BORN] + x
-        ps.pos[slot] = ps.pos[slot] / ps.weight[slot]
-        m = ps.mass[slot]
-        if m > 0.0:
-            ps.vel[slot] = ps.vel[slot] / m
-        else:
-            ps.vel[slot] = ti.Vector([0.0, 0.0, 0.0])
+    for slot in range(ps.counts[ParcelSet.IN_USE]):
+        if slot >= ps.counts[ParcelSet.IN_USE] - ps.counts[ParcelSet.BORN] or ps.dest[slot] == ACCRETING:
+            ps.pos[slot] = ps.pos[slot] / ps.weight[slot]
+            m = ps.mass[slot]
+            if m > 0.0:
+                ps.vel[slot] = ps.vel[slot] / m
+            else:
+                ps.vel[slot] = ti.Vector([0.0, 0.0, 0.0])
+            ps.dest[slot] = -1
 
 
 @ti.func
@@ -323,7 +347,9 @@ def pull_threads(ps: ti.template(), sigma, nu):
     loop): each unbroken thread grows its breakup mode and pulls its two ends together.
 
     A thread of radius r (continuity: the volume it carries over its length, as the
-    surface draws it, :mod:`pourgen.sim.parcel_mesh`) breaks up when its fastest
+    surface draws it, :mod:`pourgen.sim.parcel_mesh`; or, where several chains fly side
+    by side, the stream they make: the volume of the parcels within BUNDLE_REACH of its
+    younger end over the bundle's length 2 BUNDLE_REACH) breaks up when its fastest
     Rayleigh-Plateau mode has grown BREAKUP_GROWTHS e-foldings, at the rate
     omega = sqrt(sigma / (rho r^3)) / (sqrt(8) + 6 Oh), Oh = mu / sqrt(rho sigma r)
     (Eggers & Villermaux 2008), summed step by step as the thread thins. Until then it
@@ -333,6 +359,14 @@ def pull_threads(ps: ti.template(), sigma, nu):
     together while it falls, bends it straight and pulls a free end back. A thread
     shorter than its radius is a blob: no pull. Lattice units (density 1); without
     surface tension a thread never breaks and pulls with its viscosity only."""
+    # the stream's volume about each parcel (its neighbours within BUNDLE_REACH cells):
+    # a stream leaving a wide lip is several chains side by side, one stream
+    for p in range(ps.counts[ParcelSet.IN_USE]):
+        v = 0.0
+        for q in range(ps.counts[ParcelSet.IN_USE]):
+            if (ps.pos[q] - ps.pos[p]).norm_sqr() <= BUNDLE_REACH * BUNDLE_REACH:
+                v += ti.max(ps.mass[q], 0.0)
+        ps.weight[p] = v
     for _ in range(1):
         n = ps.counts[ParcelSet.IN_USE]
         for p in range(n):
@@ -346,6 +380,8 @@ def pull_threads(ps: ti.template(), sigma, nu):
                 length = d.norm()
                 volume = 0.5 * (ps.mass[p] + ps.mass[q])
                 r = ti.sqrt(volume / (3.14159265 * ti.max(length, 1e-6)))
+                # (within a bundle the stream's radius: its volume over the bundle's length)
+                r = ti.max(r, ti.sqrt(ps.weight[p] / (3.14159265 * 2.0 * BUNDLE_REACH)))
                 if sigma > 0.0:
                     oh = nu / ti.sqrt(sigma * r)
                     ps.growth[p] += ti.sqrt(sigma / (r * r * r)) / (2.8284271 + 6.0 * oh)

@@ -65,6 +65,9 @@ def test_a_jet_falls_from_the_nozzle_with_the_mass_it_was_fed():
     expected = disc.sum() * units.to_lattice_velocity(v0) * s.steps
     assert fed == pytest.approx(expected, rel=0.15)
     assert abs(s.total_mass() - fed) / fed < 1e-5
+    # what left the nozzle over the first t - t_fall (0.094 s to fall 8.75 cm) has landed:
+    # about half; the floor's centimetre holds a share of it (the rest splashes up)
     fill = s.fill_fraction()
-    assert fill[:, :, :4].sum() > 0, "the jet reached the floor"
-    assert fill[:, :, :4].sum() * units.dx_m**3 > 0.3 * fed * units.dx_m**3
+    t_fall = (-v0 + math.sqrt(v0**2 + 2 * 9.81 * 0.0875)) / 9.81
+    landed = fed * (t - t_fall) / t
+    assert 0.15 * landed < fill[:, :, :4].sum() < landed
