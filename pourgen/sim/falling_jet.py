@@ -203,29 +203,28 @@ def run(out: Path, size: str, arch: str):
                    zip(h["x_m"].tolist(), h["centre_z_m"].tolist(), h["parabola_z_m"].tolist(), strict=True))
     plt = _pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
-    v = runs[("vertical", True)]
-    ax[0].plot(v["depth_m"] * 100, v["continuity_radius_m"] * 1e3, "k-", lw=0.8, label="continuity")
-    for p, style in ((False, "s"), (True, "o")):
-        r = runs[("vertical", p)]
-        ax[0].plot(r["depth_m"] * 100, r["radius_m"] * 1e3, style, ms=3, mfc="none",
-                   label=f"{'with' if p else 'without'} parcels")
-    ax[0].set_xlabel("below the nozzle [cm]")
-    ax[0].set_ylabel("radius [mm]")
-    ax[0].set_title("vertical jet", fontsize=9)
-    ax[0].legend(fontsize=8)
-    h = runs[("horizontal", True)]
-    ax[1].plot(h["x_m"] * 100, h["parabola_z_m"] * 100, "k-", lw=0.8, label="parabola")
-    for p, style in ((False, "s"), (True, "o")):
-        r = runs[("horizontal", p)]
-        ax[1].plot(r["x_m"] * 100, r["centre_z_m"] * 100, style, ms=3, mfc="none",
-                   label=f"{'with' if p else 'without'} parcels")
-    ax[1].set_xlabel("from the nozzle [cm]")
-    ax[1].set_ylabel("centre line height [cm]")
-    ax[1].set_title("horizontal jet", fontsize=9)
-    ax[1].legend(fontsize=8)
+    _panel(ax[0], runs, "vertical", ("depth_m", "radius_m", "continuity_radius_m"), (100, 1e3),
+           ("below the nozzle [cm]", "radius [mm]", "continuity"))
+    _panel(ax[1], runs, "horizontal", ("x_m", "centre_z_m", "parabola_z_m"), (100, 100),
+           ("from the nozzle [cm]", "centre line height [cm]", "parabola"))
     fig.tight_layout()
     fig.savefig(Path(out) / "falling_jet.png", dpi=120)
     plt.close(fig)
     meta = {"v0_m_s": V0_M_S, "r0_m": R0_M, "judged_m": JUDGED_M, "voxel_m": VOXEL_M,
-            "dx_m": v["dx_m"], "fps": FPS}
+            "dx_m": runs[("vertical", True)]["dx_m"], "fps": FPS}
     return figures, meta
+
+
+def _panel(ax, runs: dict, jet: str, keys: tuple, scale: tuple, labels: tuple) -> None:
+    """One jet's measured curves with and without parcels against its theory."""
+    x, y, theory = keys
+    ref = runs[(jet, True)]
+    ax.plot(ref[x] * scale[0], ref[theory] * scale[1], "k-", lw=0.8, label=labels[2])
+    for p, style in ((False, "s"), (True, "o")):
+        r = runs[(jet, p)]
+        ax.plot(r[x] * scale[0], r[y] * scale[1], style, ms=3, mfc="none",
+                label=f"{'with' if p else 'without'} parcels")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_title(f"{jet} jet", fontsize=9)
+    ax.legend(fontsize=8)
