@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from pourgen.sim.figures_io import pyplot, write_csv
+
 G = 9.81
 V0_M_S = 0.5
 R0_M = 4.0e-3
@@ -183,8 +185,6 @@ def horizontal(size: str, parcels: bool, arch: str) -> dict:
 
 def run(out: Path, size: str, arch: str):
     """The four runs (two jets, with and without parcels): figures, meta, CSV and a plot."""
-    from pourgen.sim.validate import _pyplot, _write_csv
-
     runs = {(jet, p): (vertical if jet == "vertical" else horizontal)(size, p, arch)
             for jet in ("vertical", "horizontal") for p in (False, True)}
     figures = {}
@@ -196,12 +196,12 @@ def run(out: Path, size: str, arch: str):
     for p in (False, True):
         tag = "parcels" if p else "grid"
         v, h = runs[("vertical", p)], runs[("horizontal", p)]
-        _write_csv(out / f"radius_{tag}.csv", ["depth_m", "radius_m", "continuity_radius_m"],
+        write_csv(out / f"radius_{tag}.csv", ["depth_m", "radius_m", "continuity_radius_m"],
                    zip(v["depth_m"].tolist(), v["radius_m"].tolist(), v["continuity_radius_m"].tolist(),
                        strict=True))
-        _write_csv(out / f"centre_line_{tag}.csv", ["x_m", "centre_z_m", "parabola_z_m"],
+        write_csv(out / f"centre_line_{tag}.csv", ["x_m", "centre_z_m", "parabola_z_m"],
                    zip(h["x_m"].tolist(), h["centre_z_m"].tolist(), h["parabola_z_m"].tolist(), strict=True))
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
     _panel(ax[0], runs, "vertical", ("depth_m", "radius_m", "continuity_radius_m"), (100, 1e3),
            ("below the nozzle [cm]", "radius [mm]", "continuity"))

@@ -29,7 +29,6 @@ Each returns a dict of figures (also in ``meta.json``).
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from pourgen.errors import UserError
+from pourgen.sim import figures_io
 
 CASES = ("still-water", "sloshing", "dam-break", "poiseuille", "laplace", "capillary-wave",
          "falling-jet")
@@ -87,21 +87,8 @@ def _jsonable(x):
     raise TypeError(type(x))
 
 
-def _write_csv(path: Path, header: list[str], rows) -> None:
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
-            w.writerow([f"{v:.9g}" if isinstance(v, float) else v for v in r])
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+_write_csv = figures_io.write_csv
+_pyplot = figures_io.pyplot
 
 
 def _solver(units, arch, **kw):
