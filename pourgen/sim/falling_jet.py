@@ -87,19 +87,10 @@ def _jet(direction: str, size: str, parcels: bool, arch: str):
     return s, np.asarray(nozzle)
 
 
-def _surface(s, with_parcels: bool):
-    import trimesh
+def _surface(s):
+    from pourgen.sim.surface import solver_surface
 
-    from pourgen.sim.lattice import CELL_SOLID
-    from pourgen.sim.parcel_mesh import parcel_mesh
-    from pourgen.sim.surface import liquid_surface
-
-    mesh = liquid_surface(s.fill_fraction(), s.origin_m, s.units.dx_m,
-                          solid=s.cell_types() == CELL_SOLID)
-    if with_parcels:
-        drops = parcel_mesh(s.parcels())
-        mesh = trimesh.util.concatenate([m for m in (mesh, drops) if len(m.faces)])
-    return mesh
+    return solver_surface(s, s.parcels(), s.origin_m, s.units.dx_m)
 
 
 def _voxels(mesh):
@@ -134,7 +125,7 @@ def vertical(size: str, parcels: bool, arch: str) -> dict:
     depth = np.arange(NEAR_M, JUDGED_M, 2 * VOXEL_M)
     radii, pieces = [], []
     for _ in _frames(s, size):
-        vox = _voxels(_surface(s, parcels))
+        vox = _voxels(_surface(s))
         occ = vox.occupancy
         z = vox.origin_m[2] + np.arange(occ.shape[2]) * vox.pitch_m
         area = occ.sum(axis=(0, 1)) * vox.pitch_m**2
@@ -165,7 +156,7 @@ def horizontal(size: str, parcels: bool, arch: str) -> dict:
     along = np.arange(NEAR_M, x_end, 2 * VOXEL_M)
     lines = []
     for _ in _frames(s, size):
-        vox = _voxels(_surface(s, parcels))
+        vox = _voxels(_surface(s))
         occ = vox.occupancy & ((vox.origin_m[2] + np.arange(vox.occupancy.shape[2]) * vox.pitch_m)
                                > POOL_LAYER_M)[None, None, :]
         x = vox.origin_m[0] + np.arange(occ.shape[0]) * vox.pitch_m

@@ -51,13 +51,14 @@ the one before it is unbroken, that thread's pull (its tension and extensional
 viscosity, :func:`pull_threads`: what holds a real stream together), in the exact step
 of constant acceleration; no air drag, which changes a 5 mm drop's speed by under 1 %
 over a 20 cm fall. The path is tested against the grid's flags along the way in
-quarter-cell samples. A parcel gives its mass and momentum back to the first cell on its path that holds
-liquid (fluid or interface), or, when its path meets a wall (a container, the table, the
-domain's edge), to the last open cell before the wall: a gas cell there becomes an
-interface cell holding the parcel (a drop on the wall, which the stream-collide keeps
-in parcels mode). Mass is added to the cell as it is (excess over a full cell is handed
-on by the next step's conversions); the cell's velocity becomes the mass-weighted mean of
-its own and the parcel's.
+quarter-cell samples. A parcel gives its mass and momentum back to the first cell on its
+path that holds liquid (fluid or interface) outside the stream (in a container, or
+resting on a wall), or, when its path meets a wall (a container, the table, the domain's
+edge), to the last open cell before the wall: a gas cell there becomes an interface cell
+holding the parcel (a drop on the wall, which the stream-collide keeps in parcels mode;
+on a wall beside it in the open air it flies on the next step). Mass is added to the
+cell as it is (excess over a full cell is handed on by the next step's conversions);
+the cell's velocity becomes the mass-weighted mean of its own and the parcel's.
 
 Order: births are ranked by cell index (each cell emits at most once a step) and grouped,
 and the groups take slots and ids, in that order; flight is per parcel; deposits run in slot order, one
@@ -66,6 +67,8 @@ that order. So a CPU run is bit-identical run to run. A full parcel store refuse
 parcels, whose mass stays in its cell (nothing is lost), and counts them; the solver
 turns that count into an error naming the setting.
 """
+
+import math
 
 import taichi as ti
 
@@ -359,14 +362,15 @@ def pull_threads(ps: ti.template(), sigma, nu):
     together while it falls, bends it straight and pulls a free end back. A thread
     shorter than its radius is a blob: no pull. Lattice units (density 1); without
     surface tension a thread never breaks and pulls with its viscosity only."""
-    # the stream's volume about each parcel (its neighbours within BUNDLE_REACH cells):
-    # a stream leaving a wide lip is several chains side by side, one stream
+    # the stream's volume about each parcel with a thread (its neighbours within
+    # BUNDLE_REACH cells): a stream leaving a wide lip is several chains side by side
     for p in range(ps.counts[ParcelSet.IN_USE]):
-        v = 0.0
-        for q in range(ps.counts[ParcelSet.IN_USE]):
-            if (ps.pos[q] - ps.pos[p]).norm_sqr() <= BUNDLE_REACH * BUNDLE_REACH:
-                v += ti.max(ps.mass[q], 0.0)
-        ps.weight[p] = v
+        if ps.prev[p] >= 0 and ps.growth[p] < BREAKUP_GROWTHS and ps.mass[p] > 0.0:
+            v = 0.0
+            for q in range(ps.counts[ParcelSet.IN_USE]):
+                if (ps.pos[q] - ps.pos[p]).norm_sqr() <= BUNDLE_REACH * BUNDLE_REACH:
+                    v += ti.max(ps.mass[q], 0.0)
+            ps.weight[p] = v
     for _ in range(1):
         n = ps.counts[ParcelSet.IN_USE]
         for p in range(n):
@@ -379,9 +383,9 @@ def pull_threads(ps: ti.template(), sigma, nu):
                 d = ps.pos[q] - ps.pos[p]
                 length = d.norm()
                 volume = 0.5 * (ps.mass[p] + ps.mass[q])
-                r = ti.sqrt(volume / (3.14159265 * ti.max(length, 1e-6)))
+                r = ti.sqrt(volume / (math.pi * ti.max(length, 1e-6)))
                 # (within a bundle the stream's radius: its volume over the bundle's length)
-                r = ti.max(r, ti.sqrt(ps.weight[p] / (3.14159265 * 2.0 * BUNDLE_REACH)))
+                r = ti.max(r, ti.sqrt(ps.weight[p] / (math.pi * 2.0 * BUNDLE_REACH)))
                 if sigma > 0.0:
                     oh = nu / ti.sqrt(sigma * r)
                     ps.growth[p] += ti.sqrt(sigma / (r * r * r)) / (2.8284271 + 6.0 * oh)
@@ -389,9 +393,9 @@ def pull_threads(ps: ti.template(), sigma, nu):
                     e = d / length
                     inv_m = 1.0 / ps.mass[p] + 1.0 / ps.mass[q]
                     du = (ps.vel[q] - ps.vel[p]).dot(e)  # > 0: the thread is being stretched
-                    drag = 3.0 * nu * 3.14159265 * r * r / length
+                    drag = 3.0 * nu * math.pi * r * r / length
                     # (explicit: at most half the stretching rate taken away in a step)
-                    pull = 3.14159265 * r * sigma + ti.min(drag, 0.5 / inv_m) * du
+                    pull = math.pi * r * sigma + ti.min(drag, 0.5 / inv_m) * du
                     ps.acc[p] += (pull / ps.mass[p]) * e
                     ps.acc[q] -= (pull / ps.mass[q]) * e
 

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import trimesh
 
 from pourgen.config import SimConfig, to_dict
 from pourgen.errors import UserError
@@ -45,9 +44,8 @@ from pourgen.records.ply import write_mesh_ply, write_parcels_ply
 from pourgen.sim import checkpoint
 from pourgen.sim.coherence import Body, liquid_coherence
 from pourgen.sim.coherence import summary as coherence_summary
-from pourgen.sim.parcel_mesh import parcel_mesh
 from pourgen.sim.scene import SPILL_LAYER_CELLS, PourScene, build_scene
-from pourgen.sim.surface import liquid_surface
+from pourgen.sim.surface import solver_surface
 from pourgen.units import WATER_SURFACE_TENSION_N_M, Units, relaxation_time, stable_presets_hint, tau_in_range
 from pourgen.variants import get_variant
 from pourgen.variants import variant_id as make_variant_id
@@ -279,17 +277,9 @@ class _Run:
     def surface(self, parcels: dict | None = None):
         """The liquid's surface now: the grid's, and the parcels' drops and streams
         (``parcels`` None: the solver's now)."""
-        from pourgen.sim.lattice import CELL_SOLID
-
         parcels = self.solver.parcels() if parcels is None else parcels
-        s = self.solver
-        grid = liquid_surface(s.fill_fraction(), self.scene.domain_lo_m, self.scene.dx_m,
-                              solid=s.cell_types() == CELL_SOLID,
+        return solver_surface(self.solver, parcels, self.scene.domain_lo_m, self.scene.dx_m,
                               upsample=self.preset.surface_upsample)
-        if not len(parcels["id"]):
-            return grid
-        drops = parcel_mesh(parcels)
-        return trimesh.util.concatenate([m for m in (grid, drops) if len(m.faces)])
 
     def write_parcels(self, parcels: dict, path: Path) -> None:
         """parcels/NNNNN.ply: the parcels in flight (records.ply.PARCEL_PROPERTIES)."""

@@ -337,12 +337,13 @@ class FreeSurfaceLBM:
         return self._injected
 
     def _feed(self) -> None:
+        """The inflows' cells made full liquid before a step (their tiles marked active)."""
+        ts = self._fields.tiles
+        # (without tiles the tile fields are not read: any field stands in for them)
+        mark, size = (ts.mark, ts.size) if self.tile else (self._flag, self._flag)
         for cells, u in self._inflows:
-            ts = self._fields.tiles
             self._injected += I.apply_inflow(self._f[self._cur], self._flag, self._bulk, self._mass,
-                                             self._phi, self._rho, cells, u,
-                                             ts.mark if self.tile else self._flag,
-                                             ts.size if self.tile else self._flag,
+                                             self._phi, self._rho, cells, u, mark, size,
                                              self.periodic, bool(self.tile))
 
     def add_container(self, radius_m: float, z_lo_m: float, z_hi_m: float, obstacle: str | None = None,
@@ -495,7 +496,8 @@ class FreeSurfaceLBM:
         per = self.periodic
         tension = self._sigma > 0.0
         for _ in range(int(n)):
-            self._feed()
+            if self._inflows:
+                self._feed()
             src, dst = self._f[self._cur], self._f[1 - self._cur]
             if tension:
                 C.interface_curvature(self._flag, self._phi, self._normal, self._curv,

@@ -351,3 +351,18 @@ def _piece_volumes(verts: np.ndarray, faces: np.ndarray, labels: np.ndarray) -> 
     tri = verts[faces]
     signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
     return np.bincount(labels[faces[:, 0]], weights=signed, minlength=labels.max() + 1)
+
+
+def solver_surface(solver, parcels: dict, origin_m, dx_m: float, upsample: int = 2) -> trimesh.Trimesh:
+    """A solver's liquid as a record draws it: the grid's surface (:func:`liquid_surface`
+    of its fill, walls as solid) and ``parcels`` (:meth:`FreeSurfaceLBM.parcels`) as drops
+    and stream tubes (:func:`pourgen.sim.parcel_mesh.parcel_mesh`)."""
+    from pourgen.sim.lattice import CELL_SOLID
+    from pourgen.sim.parcel_mesh import parcel_mesh
+
+    grid = liquid_surface(solver.fill_fraction(), origin_m, dx_m, solid=solver.cell_types() == CELL_SOLID,
+                          upsample=upsample)
+    if not len(parcels["id"]):
+        return grid
+    drops = parcel_mesh(parcels)
+    return trimesh.util.concatenate([m for m in (grid, drops) if len(m.faces)])
