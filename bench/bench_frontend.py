@@ -47,8 +47,8 @@ if job == "build":
     print(json.dumps({"cpu_s": time.process_time() - start}))
 else:
     sys.path.insert(0, sys.argv[4])
-    import argparse, bench_lbm
-    r = bench_lbm.child(argparse.Namespace(child="lbm", arch="cpu", n=128, seconds=3.0, loop="auto", soa=None))
+    import bench_lbm
+    r = bench_lbm.child(bench_lbm.child_args(child="lbm", arch="cpu", n=128, seconds=3.0))
     print(json.dumps({"plain": r["plain_cpu"], "free_surface": r["free_surface_cpu"]}))
 """
 

@@ -242,8 +242,20 @@ def bytes_per_update(step: str, share: dict) -> float:
     return sum(table[kind] * share[kind] for kind in table)
 
 
-def main() -> None:
-    results, _, rest = results_path_from_args()
+def child_args(**values) -> argparse.Namespace:
+    """The arguments of one measurement (:func:`child`) as this program's own parser gives
+    them, with ``values`` replaced: other programs that run a measurement of this one
+    (``bench_frontend.py``) get every field it reads."""
+    args = parser().parse_args([])
+    unknown = set(values) - set(vars(args))
+    if unknown:
+        raise TypeError(f"bench_lbm has no argument {sorted(unknown)}")
+    vars(args).update(values)
+    return args
+
+
+def parser() -> argparse.ArgumentParser:
+    """The program's arguments (those after ``--results``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arch", default="cpu", choices=["auto", "cpu", "cuda", "vulkan"])
     parser.add_argument("--n", type=int, default=128, help="cells per side")
@@ -263,7 +275,12 @@ def main() -> None:
                         help=argparse.SUPPRESS)
     parser.add_argument("--soa", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--tile", type=int, default=None, help=argparse.SUPPRESS)
-    args = parser.parse_args(rest)
+    return parser
+
+
+def main() -> None:
+    results, _, rest = results_path_from_args()
+    args = parser().parse_args(rest)
     if args.child:
         print(json.dumps(child(args)))
         return
