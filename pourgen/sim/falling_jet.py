@@ -6,7 +6,8 @@ of radius r0 at speed v0:
 
 * **vertical**: the nozzle points down. Continuity (the flow rate pi r^2 v the same at
   every height) and free fall (v^2 = v0^2 + 2 g z) give the radius a distance z below
-  the nozzle, r(z) = r0 (1 + 2 g z / v0^2)^(-1/4). Figures: the time-mean radius of
+  the nozzle, r(z) = r0 (1 + 2 g z / v0^2)^(-1/4), r0 the radius of the nozzle's exit
+  as the grid has it (its cells' area, :func:`flow_radius_m`). Figures: the time-mean radius of
   the liquid's surface over z in [1, 10] cm against it (its largest relative error),
   and the face-connected pieces of the liquid over the first 10 cm (their median over
   the frames: one is an unbroken stream).
@@ -59,8 +60,18 @@ def parabola_z_m(x_m, z0_m: float, v0_m_s: float = V0_M_S, g: float = G):
     return z0_m - g * np.asarray(x_m, dtype=np.float64) ** 2 / (2.0 * v0_m_s**2)
 
 
+def flow_radius_m(disc_cells: int, dx_m: float) -> float:
+    """The radius of the disc whose area is the nozzle's exit (``disc_cells`` cells of
+    ``dx_m``): the inflow moves that area at v0, so continuity holds for this radius.
+    At a radius of 1.6 cells the cells whose centres lie within R0 cover up to 1.5x its
+    area, and the reference radius with them."""
+    return dx_m * math.sqrt(disc_cells / math.pi)
+
+
 def _jet(direction: str, size: str, parcels: bool, arch: str):
-    """A solver with one nozzle; returns (solver, nozzle centre (m))."""
+    """A solver with one nozzle; returns (solver, nozzle centre (m), the radius of its
+    flow, :func:`flow_radius_m`)."""
+    from pourgen.sim.inflow import nozzle_cells
     from pourgen.sim.solver import FreeSurfaceLBM
     from pourgen.units import Units
 
@@ -75,6 +86,8 @@ def _jet(direction: str, size: str, parcels: bool, arch: str):
     units = Units.from_resolution(domain, cells, max_speed_m_s=vmax, free_fall_height_m=0.0)
     s = FreeSurfaceLBM(units, arch=arch, parcels=PARCEL_ROOM if parcels else 0)
     s.add_inflow(nozzle, R0_M, v)
+    disc, _ = nozzle_cells(s.shape, s.origin_m, s.units.dx_m, nozzle, R0_M, v)
+    r_flow = flow_radius_m(int(disc.sum()) // 2, s.units.dx_m)  # (the disc is two layers deep)
     if parcels:
         # the nozzle's cells, and the pool on the floor, are the grid's
         pose = np.eye(4)
@@ -84,7 +97,7 @@ def _jet(direction: str, size: str, parcels: bool, arch: str):
         reach = 1.5 * dx
         s.add_container(R0_M + reach, -reach, reach, pose_4x4=pose)
         s.add_container(100.0, -100.0, POOL_LAYER_M)
-    return s, np.asarray(nozzle)
+    return s, np.asarray(nozzle), r_flow
 
 
 def _surface(s):
@@ -119,7 +132,7 @@ def _mass_drift(s, m0: float) -> float:
 
 def vertical(size: str, parcels: bool, arch: str) -> dict:
     """The vertical jet's figures (see the module)."""
-    s, nozzle = _jet("down", size, parcels, arch)
+    s, nozzle, r_flow = _jet("down", size, parcels, arch)
     m0 = s.total_mass()
     z_exit = nozzle[2]
     depth = np.arange(NEAR_M, JUDGED_M, 2 * VOXEL_M)
@@ -135,18 +148,19 @@ def vertical(size: str, parcels: bool, arch: str) -> dict:
         sizes = np.bincount(labels.ravel(), minlength=n + 1)[1:]
         pieces.append(int((sizes > 0.01 * max(sizes.sum(), 1)).sum()))
     r = np.mean(radii, axis=0)
-    want = continuity_radius_m(depth)
+    want = continuity_radius_m(depth, r_flow)
     rel = (r - want) / want
     return {"depth_m": depth, "radius_m": r, "continuity_radius_m": want,
             "radius_max_abs_rel_error": float(np.abs(rel).max()),
             "radius_mean_rel_error": float(rel.mean()),
             "pieces_median": float(np.median(pieces)), "pieces": pieces,
-            "mass_drift": _mass_drift(s, m0), "steps": s.steps, "dx_m": s.units.dx_m}
+            "mass_drift": _mass_drift(s, m0), "steps": s.steps, "dx_m": s.units.dx_m,
+            "flow_radius_m": r_flow}
 
 
 def horizontal(size: str, parcels: bool, arch: str) -> dict:
     """The horizontal jet's figures (see the module)."""
-    s, nozzle = _jet("along-x", size, parcels, arch)
+    s, nozzle, _ = _jet("along-x", size, parcels, arch)
     m0 = s.total_mass()
     x0, z0 = nozzle[0], nozzle[2]
     # the first JUDGED_M of the path along the parabola, from the nozzle's disc on
@@ -182,7 +196,7 @@ def run(out: Path, size: str, arch: str):
     for (jet, p), r in runs.items():
         tag = f"{jet}_{'parcels' if p else 'grid'}"
         for k, v in r.items():
-            if np.isscalar(v) and k not in ("dx_m",):
+            if np.isscalar(v) and k not in ("dx_m", "flow_radius_m"):
                 figures[f"{tag}_{k}"] = v
     for p in (False, True):
         tag = "parcels" if p else "grid"
@@ -202,7 +216,8 @@ def run(out: Path, size: str, arch: str):
     fig.savefig(Path(out) / "falling_jet.png", dpi=120)
     plt.close(fig)
     meta = {"v0_m_s": V0_M_S, "r0_m": R0_M, "judged_m": JUDGED_M, "voxel_m": VOXEL_M,
-            "dx_m": runs[("vertical", True)]["dx_m"], "fps": FPS}
+            "dx_m": runs[("vertical", True)]["dx_m"], "flow_radius_m": runs[("vertical", True)]["flow_radius_m"],
+            "fps": FPS}
     return figures, meta
 
 

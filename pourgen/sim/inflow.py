@@ -1,9 +1,14 @@
 """An inflow: a nozzle that feeds liquid into the domain at a fixed speed (a tap, a jet).
 
-The nozzle is a disc of cells in the plane across one lattice axis (the direction the
-liquid leaves in), with a solid cap one cell upstream and a solid ring around the disc
-(:func:`nozzle_cells`). Before every step each disc cell is made full liquid moving at
-the nozzle's velocity: mass and density 1 (the atmosphere's), the equilibrium
+The nozzle is a disc of cells across one lattice axis (the direction the liquid leaves
+in), two cells deep, with a solid cap upstream of it and a solid ring around it
+(:func:`nozzle_cells`). Two deep, because a step streams before the surface passes read
+the cells' velocities: a single layer under the cap holds, after the stream, the
+populations that came off the cap (bounced back, at rest on the nozzle's axis) and reads
+as liquid at rest, which the stream leaving beside it would take for its own speed
+(its parcels' birth velocity). The outer layer's populations come from the layer
+upstream, at the nozzle's velocity. Before every step each disc cell is made full
+liquid moving at the nozzle's velocity: mass and density 1 (the atmosphere's), the equilibrium
 distributions of that velocity, an interface cell where it was gas or interface (so it
 may face gas) and a fluid cell where it was fluid. The mass this adds is returned by
 the kernel and summed by the solver, which checks its mass against the start plus what
@@ -30,8 +35,9 @@ def nozzle_cells(shape: tuple, origin_m, dx_m: float, centre_m, radius_m: float,
     """The nozzle on a grid of ``shape`` cells (cell (i, j, k) centred at origin +
     (i + 1/2) dx): (disc, solid), two (X, Y, Z) bool masks. The velocity must lie along
     one lattice axis; the disc is the cells of the plane through ``centre_m`` across it
-    whose centres lie within ``radius_m`` of the axis, the solid the ring around it (out
-    to WALL_CELLS cells further) and the cap one cell upstream."""
+    (the exit) and of the plane upstream of it whose centres lie within ``radius_m`` of
+    the axis, the solid the ring around both (out to WALL_CELLS cells further) and the
+    cap upstream of them."""
     v = np.asarray(velocity_m_s, dtype=np.float64).reshape(3)
     axis = int(np.argmax(np.abs(v)))
     if not np.any(v) or np.count_nonzero(v) != 1:
@@ -41,25 +47,28 @@ def nozzle_cells(shape: tuple, origin_m, dx_m: float, centre_m, radius_m: float,
     shape = tuple(int(n) for n in shape)
     c = (np.asarray(centre_m, dtype=np.float64) - np.asarray(origin_m, dtype=np.float64)) / dx_m
     plane = int(np.floor(c[axis]))
-    upstream = plane - int(np.sign(v[axis]))
-    if not (0 <= plane < shape[axis] and 0 <= upstream < shape[axis]):
+    step = int(np.sign(v[axis]))
+    inner, cap = plane - step, plane - 2 * step
+    if not (0 <= plane < shape[axis] and 0 <= cap < shape[axis]):
         raise UserError(f"an inflow at {tuple(np.round(centre_m, 4))} m lies outside the domain "
                         "(or on its edge, with no room for its cap)")
     idx = np.indices(shape, dtype=np.float64) + 0.5
     across = [a for a in range(3) if a != axis]
     r = np.sqrt((idx[across[0]] - c[across[0]]) ** 2 + (idx[across[1]] - c[across[1]]) ** 2)
     at = np.arange(shape[axis])
-    on_plane = np.moveaxis(np.broadcast_to(at == plane, (shape[across[0]], shape[across[1]], shape[axis])),
+
+    def planes(*which):
+        return np.moveaxis(np.broadcast_to(np.isin(at, which), (shape[across[0]], shape[across[1]], shape[axis])),
                            2, axis)
-    behind = np.moveaxis(np.broadcast_to(at == upstream, (shape[across[0]], shape[across[1]], shape[axis])),
-                         2, axis)
+
+    layers, behind = planes(plane, inner), planes(cap)
     inside = r <= radius_m / dx_m
     ring = r <= radius_m / dx_m + WALL_CELLS
-    disc = on_plane & inside
+    disc = layers & inside
     if not disc.any():
         raise UserError(f"an inflow of radius {radius_m} m covers no cell centre at this resolution "
                         f"({dx_m:g} m cells)")
-    return disc, (on_plane & ring & ~inside) | (behind & ring)
+    return disc, (layers & ring & ~inside) | (behind & ring)
 
 
 @ti.kernel

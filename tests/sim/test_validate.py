@@ -114,13 +114,13 @@ def test_unknown_case_lists_the_cases(tmp_path):
 
 def test_a_falling_jet_of_parcels_stays_one_piece():
     """Water fed through a nozzle (r0 = 1.6 cells) falls 10 cm: on the grid alone it breaks
-    into pieces (7 at this size), as parcels it stays one piece over the 10 cm, with the
-    mass fed in kept to 1e-5. Its radius is within a factor of two of continuity (the
-    parcels leave the nozzle slower than the liquid in it: docs/validation.md)."""
+    into pieces (12 at this size), as parcels it stays one piece over the 10 cm, with the
+    mass fed in kept to 1e-5. Its radius is within 30 % of continuity (19 % measured: the
+    stream starts at about 0.7 v0, docs/validation.md)."""
     from pourgen.sim import falling_jet
 
     fig = falling_jet.vertical("small", True, "cpu")
     assert fig["pieces_median"] == 1
     assert fig["mass_drift"] < 1e-5
-    assert fig["radius_max_abs_rel_error"] < 1.0
+    assert fig["radius_max_abs_rel_error"] < 0.3
     assert (fig["radius_m"] > 0).all(), "liquid at every height of the 10 cm"
