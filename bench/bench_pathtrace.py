@@ -1,31 +1,45 @@
 """Our renders against a path-traced reference (Mitsuba 3), inside the visible liquid.
 
     pip install 'pourgen[pathtrace]'    # mitsuba; its LLVM variant needs libLLVM 19
-    python bench/bench_pathtrace.py [--spp 256] [--frames 12,18,24]
+    python bench/bench_pathtrace.py [--spp 256] [--frames 12,18,24] [--liquids water,milk]
+                                    [--environments courtyard,interior]
 
 A few frames of the synthetic pour (``pourgen.render.synthetic``: a cup tipping into a
 bowl) are rendered three ways with the same meshes, camera, textures, environment (a
-built-in map, its exposure and tone curve) and liquid IOR:
+built-in map, its exposure and tone curve) and liquid optics:
 
 - ours: the full per-frame set of ``pourgen.render.renderer`` (screen-space refraction
-  at the front and back surfaces, Fresnel reflection of the environment);
+  at the front and back surfaces, Fresnel reflection of the environment, and for a
+  coloured or turbid liquid the medium of ``pourgen.render.medium``);
 - the negative: ours without the liquid, what a liquid that bends no light would show;
-- the reference: Mitsuba's path tracer with a real dielectric liquid (every refraction,
-  reflection and internal bounce) and the same textured containers and table, lit
-  only by the environment (global illumination: every shadow and interreflection).
+- the reference: Mitsuba's volumetric path tracer with a real dielectric liquid (every
+  refraction, reflection and internal bounce) filled with a homogeneous medium of the
+  liquid's coefficients (``pourgen.liquids``: sigma_t = sigma_a + sigma_s', albedo
+  sigma_s' / sigma_t per RGB channel in 1/m, isotropic phase, the scene in metres), and
+  the same textured containers and table, lit only by the environment (global
+  illumination: every shadow and interreflection).
+
+The liquids are clear water (IOR 1.33, no medium: the figures this check began with), a
+tinted one (apple juice), a dark one (coffee) and a turbid one (milk); the environments
+the courtyard and an interior (lamps and a window indoors: light of another character).
 
 The opaque surfaces are matt on both sides (our coats have no exact Mitsuba twin), so the
 comparison measures the liquid's optics and our approximations of the light (harmonics,
 one shadow-mapped key light, contact and cavity darkening), not a choice of gloss.
 
 Inside the visible-liquid mask (our labels), the mean absolute error of ours and of the
-negative against the reference (0-255, over RGB) goes into bench/results.json as
-``render_vs_pathtraced_liquid_mae`` and ``negative_vs_pathtraced_liquid_mae``; the same
+negative against the reference (0-255, over RGB), weighted by the liquid's pixels over
+the frames, goes into bench/results.json per liquid and environment as
+``pathtraced_<liquid>_<environment>_{ours,negative,noise}_mae`` (the per-frame figures in
+the first one's baseline); water in the courtyard keeps its first names,
+``render_vs_pathtraced_liquid_mae`` and ``negative_vs_pathtraced_liquid_mae``. The same
 outside the liquid (where both are ours) says how far the rest of the scene agrees. The
 reference is the mean of two halves traced with different seeds; half the error between
 the halves estimates what its own noise adds to those figures (the sky a still pool
 reflects is sampled by only the few paths that reflect, the noisiest part).
-docs/render_vs_pathtraced.png shows the frames side by side. No test needs Mitsuba.
+docs/render_vs_pathtraced.png shows water's frames in the courtyard side by side,
+docs/render_vs_pathtraced_liquids.png one frame of every liquid in every environment.
+No test needs Mitsuba.
 """
 
 from __future__ import annotations
@@ -37,16 +51,20 @@ import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 from results_io import record, results_path_from_args, skip  # noqa: E402
 
+from pourgen.errors import UserError  # noqa: E402
+from pourgen.liquids import get_liquid  # noqa: E402
 from pourgen.records import VISIBLE_LIQUID  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
 from pourgen.render.environments import Environment, environment  # noqa: E402
 from pourgen.render.lighting import tone_map  # noqa: E402
+from pourgen.render.medium import extinction_per_m  # noqa: E402
 from pourgen.render.renderer import MATT, TABLE_HALF_SIZE_M, TABLE_TILE_M, LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
 from pourgen.render.sequence import TEXTURE_TILES  # noqa: E402
@@ -56,15 +74,96 @@ from pourgen.variants import VIEWPOINTS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIGURE = ROOT / "docs" / "render_vs_pathtraced.png"
+LIQUIDS_FIGURE = ROOT / "docs" / "render_vs_pathtraced_liquids.png"
 FIGURE_SCALE = 0.66  # keeps the figure of six frames near 1.5 MB
+LIQUIDS_FIGURE_SCALE, LIQUIDS_ROW_PX = 1.0, 120  # eight rows of crops around the pool
+LIQUIDS_FIGURE_FRAME = 24  # the full pool: the liquid's own colour over the most pixels
 WIDTH, HEIGHT = 400, 300
 LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"  # Debian's libllvm19
 WATER_IOR = 1.33
-WATER_F0 = ((WATER_IOR - 1.0) / (WATER_IOR + 1.0)) ** 2  # Schlick F0 of water: the physical reflectivity
-ENV, ROTATION_DEG, VIEWPOINT, TEXTURE, TABLE = "courtyard", 200.0, 10, 3, 0
+LIQUIDS = ("water", "apple_juice", "coffee", "milk")  # clear, tinted, dark, turbid
+# Each environment with the turn about world z it is seen at (the courtyard: its sun
+# behind the camera's left, the building behind the scene).
+ENVIRONMENTS = {"courtyard": 200.0, "studio": 0.0}
+FIRST = ("water", "courtyard")  # the case the check began with, under its first names
+VIEWPOINT, TEXTURE, TABLE = 10, 3, 0
+# Surfaces only: a ray through clear liquid meets a few of them. In milk (albedo 0.999) the
+# light that leaves scatters hundreds of times first; paths cut shorter would darken it.
+# (milk at 512 is within 1 % of 4096 inside the pool, 64 leaves 6 % out).
+MAX_DEPTH, MAX_DEPTH_SCATTERING = 16, 512
+# Russian roulette from this depth on; in a turbid medium (albedo over TURBID_ALBEDO: milk)
+# not before the depth cap, since it would end most paths early and leave the few it
+# keeps carrying the light as rare fireflies (coffee's paths lose their weight in a few
+# events, and the roulette ends them).
+RR_DEPTH = 8
+TURBID_ALBEDO = 0.5
+# A path in milk is some 30 times longer than one through clear liquid: milk is traced
+# with this share of the samples (its noise figure says what that leaves).
+TURBID_SPP_SHARE = 0.25
+# Water in the courtyard is traced whole (its figures cover the rest of the image too);
+# the other cases only over the box around the liquid, this many pixels wider.
+CROP_MARGIN_PX = 8
 # Mitsuba's envmap looks a local direction up at (atan2(x, -z) / 2pi, acos(y) / pi); ours a
 # world one at (atan2(y, x) / 2pi + 1/2, acos(z) / pi): local = (-y, z, x).
 ENV_TO_MITSUBA = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class Optics:
+    """What both renderers take of a liquid: its IOR and its absorption and reduced
+    scattering coefficients per RGB channel, 1/m."""
+
+    name: str
+    ior: float
+    absorption_per_m: tuple[float, float, float]
+    scattering_per_m: tuple[float, float, float]
+
+    @property
+    def shading(self) -> LiquidShading:
+        """Ours: Schlick F0 of the IOR (the physical reflectivity), no highlights (the
+        reference has no light but the map)."""
+        f0 = ((self.ior - 1.0) / (self.ior + 1.0)) ** 2
+        return LiquidShading(self.ior, f0, False, self.absorption_per_m, self.scattering_per_m)
+
+    @property
+    def scatters(self) -> bool:
+        return any(s > 0.0 for s in self.scattering_per_m)
+
+    @property
+    def albedo(self) -> np.ndarray:
+        """The single-scattering albedo sigma_s' / sigma_t per channel (3,), 0 where clear."""
+        sigma_t = extinction_per_m(self.absorption_per_m, self.scattering_per_m)
+        return np.divide(np.asarray(self.scattering_per_m, float), sigma_t, out=np.zeros(3), where=sigma_t > 0)
+
+    @property
+    def turbid(self) -> bool:
+        """Whether it scatters more than it absorbs (:data:`TURBID_ALBEDO`)."""
+        return bool(self.albedo.max() > TURBID_ALBEDO)
+
+
+def liquid_optics(name: str) -> Optics:
+    """Water as this check began with it (IOR 1.33, clear: its absorption takes under 2 %
+    of red over a pool's 5 cm); any other liquid as :data:`pourgen.liquids.LIQUIDS` has it."""
+    if name == "water":
+        return Optics(name, WATER_IOR, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    liquid = get_liquid(name, "--liquids")
+    return Optics(name, liquid.ior, liquid.absorption_per_m, liquid.scattering_per_m)
+
+
+def medium_dict(optics: Optics) -> dict | None:
+    """Mitsuba's homogeneous medium of ``optics`` (None: clear): sigma_t and albedo per
+    RGB channel, isotropic phase, as the reduced scattering coefficient stands for
+    (similarity: sigma_s (1 - g) with g = 0). The scene is in metres, so sigma_t is in
+    1/m; Mitsuba takes an RGB value in [0, 1], so it gets sigma_t over its largest channel
+    and that largest channel as the medium's ``scale``."""
+    sigma_t = extinction_per_m(optics.absorption_per_m, optics.scattering_per_m)
+    if not np.any(sigma_t > 0.0):
+        return None
+    albedo = optics.albedo
+    scale = float(sigma_t.max())
+    return {"type": "homogeneous", "scale": scale, "phase": {"type": "isotropic"},
+            "sigma_t": {"type": "rgb", "value": [float(v) / scale for v in sigma_t]},
+            "albedo": {"type": "rgb", "value": [float(v) for v in albedo]}}
 
 
 def import_mitsuba():
@@ -118,10 +217,11 @@ def _bitmap_texture(mi, image: np.ndarray, scale: tuple[float, float]) -> dict:
 
 
 def mitsuba_scene(mi, tmp: Path, camera: Camera, env: Environment, rotation_deg: float,
-                  containers: dict[str, tuple], liquid, ior: float) -> dict:
+                  containers: dict[str, tuple], liquid, optics: Optics, crop: tuple | None = None) -> dict:
     """The scene dict: our camera, the environment as an emitter (no other light), the
     containers (world meshes with our cylindrical texture coordinates), the table and the
-    liquid as a dielectric."""
+    liquid as a dielectric of ``optics``' IOR with its medium inside. ``crop``: (x, y,
+    width, height) of the image to trace, None: all of it."""
     eye, forward, up = camera.pose[:3, 3], -camera.pose[:3, 2], camera.pose[:3, 1]
     rot = np.array([[math.cos(math.radians(rotation_deg)), -math.sin(math.radians(rotation_deg)), 0.0],
                     [math.sin(math.radians(rotation_deg)), math.cos(math.radians(rotation_deg)), 0.0], [0, 0, 1.0]])
@@ -129,12 +229,13 @@ def mitsuba_scene(mi, tmp: Path, camera: Camera, env: Environment, rotation_deg:
     env_to_world[:3, :3] = rot @ ENV_TO_MITSUBA.T
     scene = {
         "type": "scene",
-        "integrator": {"type": "path", "max_depth": 16, "rr_depth": 8},
+        "integrator": {"type": "volpath", "max_depth": MAX_DEPTH_SCATTERING if optics.scatters else MAX_DEPTH,
+                       "rr_depth": MAX_DEPTH_SCATTERING if optics.turbid else RR_DEPTH},
         "sensor": {"type": "perspective", "fov": camera.hfov_deg, "fov_axis": "x",
                    "to_world": mi.ScalarTransform4f().look_at(origin=eye.tolist(), target=(eye + forward).tolist(),
                                                               up=up.tolist()),
                    "film": {"type": "hdrfilm", "width": camera.width, "height": camera.height,
-                            "rfilter": {"type": "box"}, "pixel_format": "rgb"}},
+                            "rfilter": {"type": "box"}, "pixel_format": "rgb", **_film_crop(crop)}},
         "environment": {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(env.radiance)),
                         "to_world": mi.ScalarTransform4f(env_to_world.tolist())},
     }
@@ -157,25 +258,60 @@ def mitsuba_scene(mi, tmp: Path, camera: Camera, env: Environment, rotation_deg:
     if liquid is not None and not liquid.empty:
         scene["liquid"] = {"type": "ply", "filename": _write_ply(tmp / "liquid.ply", liquid.vertices, liquid.faces),
                            "face_normals": False,
-                           "bsdf": {"type": "dielectric", "int_ior": float(ior), "ext_ior": 1.0}}
+                           "bsdf": {"type": "dielectric", "int_ior": float(optics.ior), "ext_ior": 1.0}}
+        interior = medium_dict(optics)
+        if interior is not None:
+            scene["liquid"]["interior"] = interior
     return scene
+
+
+def _film_crop(crop: tuple | None) -> dict:
+    if crop is None:
+        return {}
+    x, y, width, height = crop
+    return {"crop_offset_x": x, "crop_offset_y": y, "crop_width": width, "crop_height": height}
+
+
+def liquid_crop(mask: np.ndarray, margin_px: int = CROP_MARGIN_PX) -> tuple[int, int, int, int]:
+    """(x, y, width, height) of the box around ``mask`` (H, W) bool, ``margin_px`` wider on
+    every side within the image."""
+    ys, xs = np.nonzero(mask)
+    h, w = mask.shape
+    x0, y0 = max(int(xs.min()) - margin_px, 0), max(int(ys.min()) - margin_px, 0)
+    x1, y1 = min(int(xs.max()) + 1 + margin_px, w), min(int(ys.max()) + 1 + margin_px, h)
+    return x0, y0, x1 - x0, y1 - y0
 
 
 def mae(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
     return float(np.abs(a.astype(np.float64) - b.astype(np.float64))[mask].mean())
 
 
-def main() -> None:
-    results, _, rest = results_path_from_args()
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spp", type=int, default=256, help="path-traced samples per pixel (two halves)")
-    parser.add_argument("--frames", default="8,12,16,20,24,28", help="frames of the 30-frame synthetic pour")
-    parser.add_argument("--figure", type=Path, default=FIGURE)
-    args = parser.parse_args(rest)
-    frames = [int(k) for k in args.frames.split(",")]
-    mi, variant = import_mitsuba()
-    env = environment(ENV)
-    rows, per_frame = [], []
+@dataclass
+class Tally:
+    """One liquid in one environment: per frame its liquid pixels and the errors of ours,
+    the negative and ours outside the liquid against the reference, and the reference's
+    noise; the images of the figure's frames."""
+
+    frames: list = field(default_factory=list)  # (frame, liquid px, ours, negative, outside, noise, outside px)
+    images: dict = field(default_factory=dict)  # frame -> (ours, reference, negative, mask)
+
+    def weighted(self, column: int) -> float:
+        """Column 2-5 of :attr:`frames` weighted by each frame's pixels (outside: column 6)."""
+        rows = np.array(self.frames, float)
+        weights = rows[:, 6] if column == 4 else rows[:, 1]
+        return float((rows[:, column] * weights).sum() / max(weights.sum(), 1.0))
+
+
+def run_environment(mi, env_name: str, liquids: list[Optics], frames: list[int], spp: int,
+                    keep: set[tuple[str, int]]) -> dict[str, Tally]:
+    """Every liquid of ``liquids`` on ``frames`` in environment ``env_name``, ours, the
+    negative and the reference; the images of (liquid, frame) in ``keep`` are kept."""
+    env, rotation_deg = environment(env_name), ENVIRONMENTS[env_name]
+    tallies = {optics.name: Tally() for optics in liquids}
+
+    def display(radiance):
+        return np.rint(tone_map(radiance, env.exposure) * 255.0).astype(np.uint8)
+
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         scene = SimulationScene(write_synthetic_simulation(tmp / "sim", frames=30))
@@ -191,63 +327,125 @@ def main() -> None:
         renderer.set_table(table_texture(TABLE), MATT)
         renderer.set_environment(env)
         renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))  # the environment alone behind
-        renderer.set_light(ROTATION_DEG)
-        shading = LiquidShading(WATER_IOR, WATER_F0, highlights=False)
-        sums = {"ours": [], "negative": [], "ours_outside": [], "noise": []}
+        renderer.set_light(rotation_deg)
         for k in frames:
             poses, liquid = scene.frame_poses(k), scene.liquid(k)
-            ours = renderer.render(camera, poses, liquid, shading, backdrop_m)
-            negative = renderer.render(camera, poses, None, shading, backdrop_m)
+            negative = renderer.render(camera, poses, None, liquids[0].shading, backdrop_m)
             containers = {n: (m, np.asarray(poses[n], float), textures[n], TEXTURE_TILES)
                           for n, m in scene.containers.items()}
-            started = time.perf_counter()
-            mscene = mi.load_dict(mitsuba_scene(mi, tmp, camera, env, ROTATION_DEG, containers, liquid, WATER_IOR))
-            halves = [np.asarray(mi.render(mscene, spp=args.spp // 2, seed=2 * k + i), np.float64)[..., :3]
-                      for i in range(2)]
-            seconds = time.perf_counter() - started
-
-            def display(radiance):
-                return np.rint(tone_map(radiance, env.exposure) * 255.0).astype(np.uint8)
-
-            reference = display((halves[0] + halves[1]) / 2.0)
-            mask = ours.labels[..., 3] == VISIBLE_LIQUID
-            outside = ~mask & (ours.labels[..., 2] == 0)
-            figures = (mae(ours.rgb, reference, mask), mae(negative.rgb, reference, mask),
-                       mae(ours.rgb, reference, outside), mae(display(halves[0]), display(halves[1]), mask) / 2.0)
-            for key, value in zip(sums, figures):
-                sums[key].append((value, int(mask.sum()) if key != "ours_outside" else int(outside.sum())))
-            per_frame.append((k, int(mask.sum()), *figures[:3], seconds))
-            print(f"frame {k}: {mask.sum()} liquid pixels, MAE ours {figures[0]:.1f}, negative {figures[1]:.1f}, "
-                  f"ours outside the liquid {figures[2]:.1f}, the reference's noise about {figures[3]:.1f} (0-255); "
-                  f"path-traced in {seconds:.0f} s")
-            rows.append((ours.rgb, reference, negative.rgb, mask))
+            for optics in liquids:
+                ours = renderer.render(camera, poses, liquid, optics.shading, backdrop_m)
+                mask = ours.labels[..., 3] == VISIBLE_LIQUID
+                crop = None if (optics.name, env_name) == FIRST or not mask.any() else liquid_crop(mask)
+                x, y, w, h = crop or (0, 0, WIDTH, HEIGHT)
+                window = (slice(y, y + h), slice(x, x + w))
+                started = time.perf_counter()
+                mscene = mi.load_dict(mitsuba_scene(mi, tmp, camera, env, rotation_deg, containers, liquid, optics,
+                                                    crop))
+                halves = [np.asarray(mi.render(mscene, spp=traced_spp(optics, spp) // 2, seed=2 * k + i),
+                                     np.float64)[..., :3] for i in range(2)]
+                seconds = time.perf_counter() - started
+                reference = display((halves[0] + halves[1]) / 2.0)
+                ours_rgb, negative_rgb, mask = ours.rgb[window], negative.rgb[window], mask[window]
+                outside = ~mask & (ours.labels[window][..., 2] == 0)
+                row = (k, int(mask.sum()), mae(ours_rgb, reference, mask), mae(negative_rgb, reference, mask),
+                       mae(ours_rgb, reference, outside), mae(display(halves[0]), display(halves[1]), mask) / 2.0,
+                       int(outside.sum()))
+                tallies[optics.name].frames.append(row)
+                print(f"{optics.name} in {env_name}, frame {k}: {row[1]} liquid pixels, MAE ours {row[2]:.1f}, "
+                      f"negative {row[3]:.1f}, ours outside the liquid {row[4]:.1f}, the reference's noise about "
+                      f"{row[5]:.1f} (0-255); path-traced in {seconds:.0f} s", flush=True)
+                if (optics.name, k) in keep:
+                    tallies[optics.name].images[k] = (ours_rgb, reference, negative_rgb, mask)
         renderer.release()
-
-    def weighted(key: str) -> float:
-        values = np.array(sums[key], float)
-        return float((values[:, 0] * values[:, 1]).sum() / values[:, 1].sum())
-
-    ours_mae, negative_mae, outside_mae = weighted("ours"), weighted("negative"), weighted("ours_outside")
-    noise_mae = weighted("noise")
-    print(f"inside the visible liquid, over {len(frames)} frames: ours {ours_mae:.1f}, negative {negative_mae:.1f} "
-          f"(ratio {ours_mae / negative_mae:.2f}); outside it ours {outside_mae:.1f}; the reference's own noise "
-          f"about {noise_mae:.1f}")
-    where = (f"{len(frames)} frames of the synthetic pour at {WIDTH}x{HEIGHT}, environment {ENV} turned "
-             f"{ROTATION_DEG:g} deg, water IOR {WATER_IOR}, against Mitsuba {mi.__version__} {variant} path tracing "
-             f"({args.spp} spp in two halves, dielectric liquid, max depth 16)")
-    record(results, {
-        "render_vs_pathtraced_liquid_mae": (ours_mae, "0-255 MAE",
-                                            f"inside the visible-liquid mask; {where}; the negative scores "
-                                            f"{negative_mae:.1f}, the rest of the image {outside_mae:.1f}; the "
-                                            f"reference's own noise adds about {noise_mae:.1f}"),
-        "negative_vs_pathtraced_liquid_mae": (negative_mae, "0-255 MAE", "the same frames rendered without "
-                                              f"liquid, inside the same mask; {where}"),
-    })
-    write_figure(args.figure, rows, per_frame)
+    return tallies
 
 
-def write_figure(path: Path, rows, per_frame) -> None:
-    """Per frame: ours, the path-traced reference, the negative, each with the liquid's outline."""
+def traced_spp(optics: Optics, spp: int) -> int:
+    """The reference's samples per pixel for ``optics`` (both halves together)."""
+    return max(2, int(spp * TURBID_SPP_SHARE)) if optics.turbid else spp
+
+
+def figures_of(optics: Optics, env_name: str, tally: Tally, spp: int, version: str, variant: str) -> dict:
+    """The results.json figures of one liquid in one environment."""
+    ours, negative, outside, noise = (tally.weighted(c) for c in (2, 3, 4, 5))
+    per_frame = ", ".join(f"{k} ({n} px) {o:.1f}/{g:.1f}" for k, n, o, g, *_ in tally.frames)
+    depth = MAX_DEPTH_SCATTERING if optics.scatters else MAX_DEPTH
+    where = (f"{len(tally.frames)} frames of the synthetic pour at {WIDTH}x{HEIGHT}, environment {env_name} turned "
+             f"{ENVIRONMENTS[env_name]:g} deg, {optics.name} (IOR {optics.ior}, absorption "
+             f"{list(optics.absorption_per_m)} and reduced scattering {list(optics.scattering_per_m)} 1/m), against "
+             f"Mitsuba {version} {variant} volumetric path tracing ({traced_spp(optics, spp)} spp in two halves, "
+             f"{'the whole image' if (optics.name, env_name) == FIRST else 'the box around the liquid'}, "
+             "dielectric liquid with "
+             f"its homogeneous medium inside, max depth {depth})")
+    names = ("render_vs_pathtraced_liquid_mae", "negative_vs_pathtraced_liquid_mae", None) \
+        if (optics.name, env_name) == FIRST else \
+        tuple(f"pathtraced_{optics.name}_{env_name}_{kind}_mae" for kind in ("ours", "negative", "noise"))
+    figures = {
+        names[0]: (ours, "0-255 MAE", f"inside the visible-liquid mask; {where}; the negative scores {negative:.1f}, "
+                                      f"the rest of the image {outside:.1f}; the reference's own noise adds about "
+                                      f"{noise:.1f}; per frame (liquid pixels) ours/negative: {per_frame}"),
+        names[1]: (negative, "0-255 MAE", f"the same frames rendered without liquid, inside the same mask; {where}"),
+    }
+    if names[2] is not None:
+        figures[names[2]] = (noise, "0-255 MAE", "half the error between the reference's two halves, inside the "
+                                                 f"same mask: what its own noise adds to the others; {where}")
+    return figures
+
+
+def main() -> None:
+    results, _, rest = results_path_from_args()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--spp", type=int, default=256, help="path-traced samples per pixel (two halves)")
+    parser.add_argument("--frames", default="8,12,16,20,24,28", help="frames of the 30-frame synthetic pour")
+    parser.add_argument("--liquids", default=",".join(LIQUIDS), help="water (clear, IOR 1.33) or names of "
+                        "pourgen.liquids")
+    parser.add_argument("--environments", default=",".join(ENVIRONMENTS), help=f"of {', '.join(ENVIRONMENTS)}")
+    parser.add_argument("--figure", type=Path, default=FIGURE, help="water's frames in the courtyard")
+    parser.add_argument("--liquids-figure", type=Path, default=LIQUIDS_FIGURE,
+                        help=f"frame {LIQUIDS_FIGURE_FRAME} of every liquid in every environment")
+    args = parser.parse_args(rest)
+    frames = [int(k) for k in args.frames.split(",")]
+    try:
+        liquids = [liquid_optics(name) for name in args.liquids.split(",")]
+    except UserError as exc:
+        parser.error(str(exc))
+    env_names = args.environments.split(",")
+    unknown = [name for name in env_names if name not in ENVIRONMENTS]
+    if unknown:
+        parser.error(f"--environments: {', '.join(unknown)}: not one of {', '.join(ENVIRONMENTS)}")
+    mi, variant = import_mitsuba()
+    keep = {(FIRST[0], k) for k in frames} | {(o.name, LIQUIDS_FIGURE_FRAME) for o in liquids}
+    sheet = []
+    for env_name in env_names:  # each environment's figures recorded as soon as they are measured
+        tallies = run_environment(mi, env_name, liquids, frames, args.spp, keep)
+        figures = {}
+        for optics in liquids:
+            tally = tallies[optics.name]
+            figures.update(figures_of(optics, env_name, tally, args.spp, mi.__version__, variant))
+            print(f"{optics.name} in {env_name}, inside the visible liquid over {len(frames)} frames: ours "
+                  f"{tally.weighted(2):.1f}, negative {tally.weighted(3):.1f} (ratio "
+                  f"{tally.weighted(2) / max(tally.weighted(3), 1e-9):.2f}); outside it ours {tally.weighted(4):.1f}; "
+                  f"the reference's own noise about {tally.weighted(5):.1f}", flush=True)
+            if (optics.name, env_name) == FIRST:
+                write_figure(args.figure, [(f"water, frame {row[0]}", tally.images[row[0]], row)
+                                           for row in tally.frames])
+            if LIQUIDS_FIGURE_FRAME in tally.images:
+                row = next(r for r in tally.frames if r[0] == LIQUIDS_FIGURE_FRAME)
+                images = tally.images[LIQUIDS_FIGURE_FRAME]
+                if (optics.name, env_name) == FIRST:  # traced whole: the same box as the others
+                    x, y, w, h = liquid_crop(images[3])
+                    images = tuple(image[y:y + h, x:x + w] for image in images)
+                sheet.append((f"{optics.name}, {env_name}", images, row))
+        record(results, figures)
+        if len(sheet) > 1:
+            write_figure(args.liquids_figure, sheet, scale=LIQUIDS_FIGURE_SCALE, row_height_px=LIQUIDS_ROW_PX)
+
+
+def write_figure(path: Path, rows, scale: float = FIGURE_SCALE, row_height_px: int = HEIGHT) -> None:
+    """Per row (a title, its images (ours, reference, negative, mask), its figures): ours,
+    the path-traced reference, the negative, each with the liquid's outline, scaled to
+    ``row_height_px`` (a crop around the liquid is enlarged, pixels kept square)."""
     import cv2
 
     from pourgen.records.media import write_png
@@ -256,21 +454,29 @@ def write_figure(path: Path, rows, per_frame) -> None:
         edge = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0
         out = img.copy()
         out[edge] = (255, 40, 200)
-        return out
+        return cv2.resize(out, None, fx=row_height_px / img.shape[0], fy=row_height_px / img.shape[0],
+                          interpolation=cv2.INTER_NEAREST)
 
     lines = []
-    for (ours, reference, negative, mask), (k, _n, ours_mae, neg_mae, _out, _s) in zip(rows, per_frame):
+    for title, (ours, reference, negative, mask), (_k, _n, ours_mae, neg_mae, *_rest) in rows:
         tiles = []
-        for img, label in ((ours, f"ours  MAE {ours_mae:.1f}"), (reference, "path-traced (Mitsuba)"),
-                           (negative, f"negative  MAE {neg_mae:.1f}")):
-            tile = outlined(img, mask)
-            cv2.putText(tile, f"frame {k}: {label}", (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
-                        cv2.LINE_AA)
-            tiles += [tile, np.full((ours.shape[0], 4, 3), 255, np.uint8)]
-        lines += [np.hstack(tiles[:-1]), np.full((4, 3 * ours.shape[1] + 8, 3), 255, np.uint8)]
+        for img in (ours, reference, negative):
+            tiles += [outlined(img, mask), np.full((row_height_px, 4, 3), 255, np.uint8)]
+        line = np.hstack(tiles[:-1])
+        cv2.putText(line, title, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        for i, label in enumerate((f"ours  MAE {ours_mae:.1f}", "path-traced (Mitsuba)",
+                                   f"negative  MAE {neg_mae:.1f}")):
+            cv2.putText(line, label, (6 + i * (tiles[0].shape[1] + 4), row_height_px - 8), cv2.FONT_HERSHEY_SIMPLEX,
+                        0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        lines.append(line)
+    width = max(line.shape[1] for line in lines)
+    padded = []
+    for line in lines:
+        padded += [np.pad(line, ((0, 0), (0, width - line.shape[1]), (0, 0)), constant_values=255),
+                   np.full((4, width, 3), 255, np.uint8)]
     path.parent.mkdir(parents=True, exist_ok=True)
-    sheet = np.vstack(lines[:-1])
-    write_png(path, cv2.resize(sheet, None, fx=FIGURE_SCALE, fy=FIGURE_SCALE, interpolation=cv2.INTER_AREA))
+    sheet = np.vstack(padded[:-1])
+    write_png(path, cv2.resize(sheet, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
     print(f"figure: {path}")
 
 

@@ -457,6 +457,11 @@ class Renderer:
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
         _set(prog, "u_reflection_step_m", REFLECTION_STEP_M)
+        _set(prog, "u_table_centre", view[:3, 3])   # the table's centre is the world origin
+        for name, axis in (("u_table_x", 0), ("u_table_up", 2), ("u_table_y", 1)):
+            _set(prog, name, view[:3, axis])
+        _set(prog, "u_table_half_size_m", TABLE_HALF_SIZE_M)
+        _set(prog, "u_table_radiance", lighting.table_radiance(self.env, self.table_albedo))
         self._lighting_uniforms(prog)
         _set(prog, "u_key_dir_view", view[:3, :3] @ lighting.key_dir_world(self.env, self.env_rotation))
         _set(prog, "u_key_highlight", tone_map(self.env.key_radiance, self.env.exposure * self.exposure_gain))

@@ -328,6 +328,12 @@ uniform vec2 u_size;
 uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
 uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
+uniform vec3 u_table_centre;   // view space: the table top's centre, its normal (up), its x and y axes
+uniform vec3 u_table_up;
+uniform vec3 u_table_x;
+uniform vec3 u_table_y;
+uniform float u_table_half_size_m;
+uniform vec3 u_table_radiance; // the table's mean radiance, lit (lighting.table_radiance)
 const int REFLECTION_STEPS = 16;
 const int HIDDEN_STEPS = 4;
 // deeper than a floor slopes within a few pixels, shallower than a rim stands over it
@@ -385,13 +391,18 @@ void main() {
         // straight behind until what is seen lies as deep as the ray there.
         vec2 uv_behind = gl_FragCoord.xy / u_size;
         float z3 = -p3.z;
+        // What the ray meets lies beyond the surface where it entered the liquid: a surface
+        // nearer than that (the rim over a pool deep in a bowl, however close behind it
+        // the floor the ray reaches) is never what it sees.
         for (int i = 1; i <= HIDDEN_STEPS; ++i) {
-            if (texture(u_opaque_distance, uv).r > z3 - HIDDEN_TOLERANCE_M) break;
+            if (texture(u_opaque_distance, uv).r > max(z3 - HIDDEN_TOLERANCE_M, z_front)) break;
             float s = float(i) / float(HIDDEN_STEPS);
             uv = mix(uv, uv_behind, 1.0 / float(HIDDEN_STEPS + 1 - i));
             z3 = mix(-p3.z, z_opaque, s);
         }
-        vec4 seen = texture(u_opaque_color, uv);
+        // The colour of the texel whose distance was tested: a bilinear read would blend a
+        // nearer edge in (the rim's bright line over the floor behind it).
+        vec4 seen = texelFetch(u_opaque_color, ivec2(clamp(uv * u_size, vec2(0.0), u_size - 1.0)), 0);
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
@@ -411,6 +422,22 @@ void main() {
     float fresnel = u_reflectivity + (1.0 - u_reflectivity) * pow(1.0 - cos_i, 5.0);
     vec3 r = reflect(V, N);
     vec3 reflected = env_radiance(u_view_to_world * r, 0.0);
+    // A reflected ray heading down meets the table (the environment's ground is beyond
+    // it): where the table is seen on screen at that point, what is seen there (its
+    // texture, its shadows); elsewhere on the table, the table's mean light.
+    float height = dot(u_table_up, v_view - u_table_centre);
+    float towards = -dot(u_table_up, r);
+    if (towards > 0.0 && height > 0.0) {
+        vec3 p = v_view + r * (height / towards);
+        vec3 on_table = p - u_table_centre;
+        if (max(abs(dot(on_table, u_table_x)), abs(dot(on_table, u_table_y))) < u_table_half_size_m) {
+            reflected = u_table_radiance;
+            vec2 uv = to_pixel(p) / u_size;
+            if (p.z < -0.01 && all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)))
+                    && abs(texture(u_opaque_distance, uv).r + p.z) < HIDDEN_TOLERANCE_M)
+                reflected = radiance_of(texture(u_opaque_color, uv).rgb);
+        }
+    }
     // What the reflected ray meets first on screen (the far wall of the container the
     // liquid lies in, say): marched in steps against the opaque distances.
     for (int i = 1; i <= REFLECTION_STEPS; ++i) {

@@ -25,3 +25,37 @@ def test_without_mitsuba_the_program_skips_in_one_line(tmp_path):
     lines = (proc.stdout + proc.stderr).strip().splitlines()
     assert lines == ["bench_pathtrace.py: skipped: Mitsuba 3 is not installed (make pathtrace installs it)"]
     assert not results.exists()  # nothing measured, nothing written
+
+
+def test_the_reference_medium_has_our_coefficients_in_metres():
+    """Mitsuba's homogeneous medium inside the liquid: sigma_t = sigma_a + sigma_s' and
+    albedo sigma_s' / sigma_t per channel, 1/m (its RGB value over [0, 1] times scale)."""
+    import numpy as np
+    from bench_pathtrace import liquid_optics, medium_dict
+
+    from pourgen.liquids import LIQUIDS
+
+    assert medium_dict(liquid_optics("water")) is None  # the clear water this check began with
+    for name in ("apple_juice", "coffee", "milk"):
+        optics, liquid = liquid_optics(name), LIQUIDS[name]
+        assert (optics.ior, optics.absorption_per_m, optics.scattering_per_m) == \
+            (liquid.ior, liquid.absorption_per_m, liquid.scattering_per_m)
+        medium = medium_dict(optics)
+        sigma_t = np.array(liquid.absorption_per_m) + np.array(liquid.scattering_per_m)
+        np.testing.assert_allclose(np.array(medium["sigma_t"]["value"]) * medium["scale"], sigma_t)
+        assert max(medium["sigma_t"]["value"]) == 1.0
+        np.testing.assert_allclose(np.array(medium["albedo"]["value"]) * sigma_t, liquid.scattering_per_m)
+    assert liquid_optics("milk").turbid and not liquid_optics("coffee").turbid
+
+
+def test_the_traced_box_holds_the_liquid_and_stays_in_the_image():
+    import numpy as np
+    from bench_pathtrace import liquid_crop
+
+    mask = np.zeros((30, 40), bool)
+    mask[2:10, 20:25] = True
+    assert liquid_crop(mask, 4) == (16, 0, 13, 14)
+    mask[:] = False
+    mask[25:30, 36:40] = True
+    x, y, w, h = liquid_crop(mask, 8)
+    assert (x, y, x + w, y + h) == (28, 17, 40, 30)

@@ -177,3 +177,29 @@ def test_intrinsics_and_pose_project_world_points_onto_their_pixels(renderer):
         u, v, w = k @ (np.diag([1.0, -1.0, -1.0]) @ gl[:3])
         vv, uu = np.nonzero(out.labels[..., 2])
         assert abs(uu.mean() - u / w) < 0.5 and abs(vv.mean() - v / w) < 0.5
+
+
+def test_a_reflection_heading_down_shows_the_table_not_the_maps_ground(renderer):
+    """A mirror ball above the table: what its lower half reflects is the table (grey
+    here), not the environment's ground (red here) that the table hides."""
+    from pourgen.render.gpu import Texture
+
+    renderer.clear_containers()
+    sky_and_ground = np.zeros((16, 32, 3), np.float32)
+    sky_and_ground[:8, :, 2] = 1.0   # blue sky
+    sky_and_ground[8:, :, 0] = 1.0   # red ground
+    renderer.set_environment_radiance("sky-and-ground", sky_and_ground)
+    renderer.set_texture(Texture.TABLE, np.full((4, 4, 3), 128, np.uint8))
+    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
+    renderer.set_light()
+    centre = np.array([0.0, 0.0, 0.12])
+    camera = Camera(W, H, HFOV, look_at(np.array([0.0, -0.5, 0.2]), centre))
+    mirror = renderer.render(camera, {}, sphere(0.05, centre, 5), LiquidShading(1.0, 1.0, highlights=False), 2.0)
+    liquid = mirror.labels[..., 3] == VISIBLE_LIQUID
+    rows = np.nonzero(liquid.any(axis=1))[0]
+    lower = liquid & (np.arange(H)[:, None] > (rows.min() + rows.max()) / 2 + 4)
+    rgb = mirror.rgb.astype(int)
+    red = rgb[..., 0] - np.maximum(rgb[..., 1], rgb[..., 2])
+    assert lower.sum() > 100
+    assert np.all(red[lower] < 20)
+    assert np.mean(np.abs(rgb[..., 0] - rgb[..., 1])[lower]) < 10   # the grey table
