@@ -12,7 +12,10 @@ environment's irradiance E at the surface (its main light included),
 
     L = T L_behind + (1 - T) R_d E / pi,
 
-under the surface's Fresnel reflection. R_d is the total diffuse reflectance of a
+under the surface's Fresnel reflection. Where the liquid lies in a container (its back
+surface against the wall or floor behind), E is what that wall receives (the container's
+own walls in the way of the sky and the key light) where that is less than the open
+sky's: the shader reads it from the opaque pass. R_d is the total diffuse reflectance of a
 semi-infinite medium of this albedo alpha' = sigma_s' / (sigma_a + sigma_s') in the
 diffusion (dipole) approximation of Jensen et al., "A Practical Model for Subsurface
 Light Transport" (SIGGRAPH 2001, eq. in section 3.3), with the internal reflection of a
@@ -24,8 +27,8 @@ the white, opaque diffuse surface its measured coefficients predict (R_d ~ 0.9, 
 0.75), and translucent only where the path is short; coffee (alpha' ~ 0.1, R_d ~ 0.01)
 is dark, with the background showing through its thin edges. What it leaves out:
 light scattered more than once that leaves the liquid elsewhere than it entered
-(blurred, soft edges of milk against the background), and the key light's shadow inside
-the liquid.
+(blurred, soft edges of milk against the background), and the liquid's own shadow of the
+key light inside it.
 """
 
 from __future__ import annotations

@@ -162,11 +162,13 @@ class Renderer:
 
         self.opaque_color = target(4, linear=True)
         self.opaque_distance = target(1, "f4")
+        self.opaque_irradiance = target(4, "f2")
         self.back = target(4, "f4")
         self.out_rgb, self.out_labels, self.out_depth = target(4), target(4), target(1, "u2")
         depth = ctx.depth_renderbuffer(size)
         outputs = [self.out_rgb, self.out_labels, self.out_depth]
-        self.opaque_fbo = ctx.framebuffer([self.opaque_color, self.opaque_distance, *outputs], depth)
+        self.opaque_fbo = ctx.framebuffer([self.opaque_color, self.opaque_distance, *outputs, self.opaque_irradiance],
+                                          depth)
         self.front_fbo = ctx.framebuffer(outputs, depth)  # shares the opaque depth buffer
         self.front_fbo.color_mask = (ALL, (False, False, False, True), ALL)  # labels: the class only
         self.back_fbo = ctx.framebuffer([self.back, self.out_labels], ctx.depth_renderbuffer(size))
@@ -474,7 +476,8 @@ class Renderer:
                                                                       shading.scattering_per_m, shading.ior))
         for i, (name, tex) in enumerate([("u_opaque_color", self.opaque_color),
                                          ("u_opaque_distance", self.opaque_distance),
-                                         ("u_back", self.back), ("u_env", self.env_texture)]):
+                                         ("u_back", self.back), ("u_env", self.env_texture),
+                                         ("u_opaque_irradiance", self.opaque_irradiance)]):
             tex.use(location=i)
             _set(prog, name, i)
         # The nearest surface of a closed mesh faces the camera; an open sheet (a clipped

@@ -144,8 +144,9 @@ layout(location = 1) out float f_distance;  // camera-axis distance (m), sampled
 layout(location = 2) out vec4 o_rgb;
 layout(location = 3) out vec4 o_labels;
 layout(location = 4) out uint o_depth_mm;
+layout(location = 5) out vec4 f_irradiance;  // the light arriving here (the liquid's shadow aside), 0: none
 
-float key_visibility() {
+vec2 key_visibility() {
     // Four taps on a rotated grid: a penumbra of the light's size. Outside the map the
     // sampler clamps to its border, which is always empty: lit.
     float depth = v_light.z - u_shadow_offset_m;
@@ -156,7 +157,7 @@ float key_visibility() {
     vec2 s3 = textureLod(u_shadow, v_light.xy + vec2(-1.0, 0.35) * r, 0.0).rg;
     vec4 container = step(vec4(depth), vec4(s0.r, s1.r, s2.r, s3.r));   // 1: no container in front
     vec4 liquid = mix(vec4(u_liquid_transmittance), vec4(1.0), step(vec4(depth), vec4(s0.g, s1.g, s2.g, s3.g)));
-    return 0.25 * dot(container, liquid);
+    return 0.25 * vec2(dot(container, liquid), dot(container, vec4(1.0)));   // with the liquid's shadow, without
 }
 
 float contact_occlusion(vec3 p) {
@@ -180,6 +181,7 @@ void main() {
     vec4 overlay = textureLod(u_texture, v_body.xy * u_tex_scale + u_tex_offset, 0.0);
 #endif
     float alpha = 1.0;
+    vec4 irradiance = vec4(0.0);
 #if defined(SURFACE_BACKDROP)
     vec3 rgb = albedo;
     o_depth_mm = 0u;   // a picture, not a surface
@@ -204,7 +206,8 @@ void main() {
     if (dot(n, to_eye) < 0.0) n = -n;   // open containers are seen from both sides
     vec3 base = albedo;   // sRGB textures: decoded to linear when sampled
     float cos_key = max(dot(n, u_key_dir), 0.0);
-    float key = cos_key > 0.0 ? cos_key * key_visibility() : 0.0;
+    vec2 visible = cos_key > 0.0 ? key_visibility() : vec2(0.0);
+    float key = cos_key * visible.x;
 #if defined(SURFACE_TABLE)
     vec3 sky = u_table_irradiance * ambient;
 #else
@@ -215,6 +218,7 @@ void main() {
     seen_wall = (1.0 - v_sky.a) * base * sky / PI;   // what the coat reflects where a wall is in the way
 #endif
     vec3 radiance = base / PI * (sky + u_key_rgb * key);
+    irradiance = vec4(sky + u_key_rgb * (cos_key * visible.y), 1.0);
     if (u_f0 > 0.0) {
         float cos_v = max(dot(n, to_eye), 0.0);
         float m = 1.0 - cos_v;
@@ -228,6 +232,7 @@ void main() {
 #endif
     f_color = vec4(rgb, alpha);
     f_distance = -v_view.z;
+    f_irradiance = irradiance;
     o_rgb = vec4(rgb, 1.0);
     o_labels = vec4(0.0, 0.0, 0.0, u_class / 255.0);
 }
@@ -321,6 +326,7 @@ _LIQUID_FRONT_FS = """
 {lighting}
 uniform sampler2D u_opaque_color;
 uniform sampler2D u_opaque_distance;
+uniform sampler2D u_opaque_irradiance;  // the light on the opaque surface (a = 1 where there is one)
 uniform sampler2D u_back;
 uniform mat4 u_proj;
 uniform mat3 u_view_to_world;
@@ -338,6 +344,8 @@ const int REFLECTION_STEPS = 16;
 const int HIDDEN_STEPS = 4;
 // deeper than a floor slopes within a few pixels, shallower than a rim stands over it
 const float HIDDEN_TOLERANCE_M = 0.02;
+// the back surface this near the opaque one behind it: the liquid lies in that container
+const float CONTAINED_M = 0.005;
 uniform vec3 u_key_dir_view;
 uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
@@ -414,6 +422,11 @@ void main() {
         vec3 transmitted = exp(-u_extinction * path_m);
         vec3 n_world = u_view_to_world * N;
         vec3 irradiance = env_irradiance(n_world) + u_key_rgb * max(dot(n_world, u_key_dir), 0.0);
+        // Liquid lying in a container (its back against the wall or floor behind) is lit
+        // as that wall is, the container's own walls in the way of sky and key light, and
+        // never more than the open sky would light it.
+        vec4 beneath = texelFetch(u_opaque_irradiance, px, 0);
+        if (beneath.a > 0.5 && z_opaque - z_back < CONTAINED_M) irradiance = min(irradiance, beneath.rgb);
         refracted = transmitted * refracted + (1.0 - transmitted) * u_diffuse_albedo * irradiance / PI;
     }
 #endif
