@@ -2,7 +2,7 @@
 
     pip install 'pourgen[pathtrace]'    # mitsuba; its LLVM variant needs libLLVM 19
     python bench/bench_pathtrace.py [--spp 256] [--frames 12,18,24] [--liquids water,milk]
-                                    [--environments courtyard,interior]
+                                    [--environments courtyard,studio]
 
 A few frames of the synthetic pour (``pourgen.render.synthetic``: a cup tipping into a
 bowl) are rendered three ways with the same meshes, camera, textures, environment (a
@@ -21,7 +21,7 @@ built-in map, its exposure and tone curve) and liquid optics:
 
 The liquids are clear water (IOR 1.33, no medium: the figures this check began with), a
 tinted one (apple juice), a dark one (coffee) and a turbid one (milk); the environments
-the courtyard and an interior (lamps and a window indoors: light of another character).
+the courtyard and the studio (indoors, softboxes in a dark room: light of another character).
 
 The opaque surfaces are matt on both sides (our coats have no exact Mitsuba twin), so the
 comparison measures the liquid's optics and our approximations of the light (harmonics,
@@ -82,8 +82,10 @@ WIDTH, HEIGHT = 400, 300
 LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"  # Debian's libllvm19
 WATER_IOR = 1.33
 LIQUIDS = ("water", "apple_juice", "coffee", "milk")  # clear, tinted, dark, turbid
-# Each environment with the turn about world z it is seen at (the courtyard: its sun
-# behind the camera's left, the building behind the scene).
+# Each environment with the turn about world z it is seen at (the courtyard: its low sun
+# at the camera's right, the building behind the scene). The studio: indoors, a dark room
+# lit by a few softboxes, none of them a pinpoint (the interior's lamps, 0.001 sr, leave
+# anything seen through a liquid unconverged at any affordable number of samples).
 ENVIRONMENTS = {"courtyard": 200.0, "studio": 0.0}
 FIRST = ("water", "courtyard")  # the case the check began with, under its first names
 VIEWPOINT, TEXTURE, TABLE = 10, 3, 0
@@ -97,7 +99,7 @@ MAX_DEPTH, MAX_DEPTH_SCATTERING = 16, 512
 # events, and the roulette ends them).
 RR_DEPTH = 8
 TURBID_ALBEDO = 0.5
-# A path in milk is some 30 times longer than one through clear liquid: milk is traced
+# A path in milk costs some ten times one through a clear liquid: milk is traced
 # with this share of the samples (its noise figure says what that leaves).
 TURBID_SPP_SHARE = 0.25
 # Water in the courtyard is traced whole (its figures cover the rest of the image too);
