@@ -3,10 +3,8 @@ measurement reads is there (a field added to its parser reaches bench_frontend's
 
 from __future__ import annotations
 
-import importlib.util
 import inspect
 import re
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,16 +12,8 @@ import pytest
 BENCH = Path(__file__).resolve().parents[2] / "bench"
 
 
-def _bench_lbm():
-    sys.path.insert(0, str(BENCH))
-    spec = importlib.util.spec_from_file_location("bench_lbm_for_test", BENCH / "bench_lbm.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_child_args_hold_every_field_the_measurement_reads():
-    lbm = _bench_lbm()
+def test_child_args_hold_every_field_the_measurement_reads(bench_program):
+    lbm = bench_program("bench_lbm")
     read = set(re.findall(r"\bargs\.(\w+)", inspect.getsource(lbm.child)))
     assert {"child", "tile", "soa", "loop", "n", "seconds", "arch"} <= read
     args = lbm.child_args(child="lbm", n=64)
@@ -31,9 +21,9 @@ def test_child_args_hold_every_field_the_measurement_reads():
     assert (args.child, args.n, args.tile, args.loop) == ("lbm", 64, None, "auto")
 
 
-def test_child_args_refuse_a_field_the_program_does_not_have():
+def test_child_args_refuse_a_field_the_program_does_not_have(bench_program):
     with pytest.raises(TypeError, match="no argument"):
-        _bench_lbm().child_args(tiles=4)
+        bench_program("bench_lbm").child_args(tiles=4)
 
 
 def test_bench_frontend_builds_its_step_measurement_from_child_args():

@@ -3,29 +3,19 @@ the figures a run did not remeasure are marked so."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 import textwrap
 from pathlib import Path
 
 BENCH = Path(__file__).resolve().parents[2] / "bench"
 
 
-def _load_runner():
-    sys.path.insert(0, str(BENCH))
-    spec = importlib.util.spec_from_file_location("bench_run_all", BENCH / "run_all.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _program(folder: Path, name: str, body: str) -> None:
     (folder / name).write_text(f"import sys\nsys.path.insert(0, {str(BENCH)!r})\n" + textwrap.dedent(body))
 
 
-def test_skipped_program_passes_and_its_old_figures_are_marked(tmp_path, capsys):
-    runner = _load_runner()
+def test_skipped_program_passes_and_its_old_figures_are_marked(tmp_path, capsys, bench_program):
+    runner = bench_program("run_all")
     results = tmp_path / "results.json"
     results.write_text(json.dumps({
         "old_mae": {"value": 21.0, "unit": "MAE", "baseline": "path tracer", "program": "bench_optional.py",
@@ -50,8 +40,8 @@ def test_skipped_program_passes_and_its_old_figures_are_marked(tmp_path, capsys)
     assert figures["old_mae"]["value"] == 21.0
 
 
-def test_failing_program_fails_the_run(tmp_path):
-    runner = _load_runner()
+def test_failing_program_fails_the_run(tmp_path, bench_program):
+    runner = bench_program("run_all")
     _program(tmp_path, "bench_broken.py", "raise SystemExit(3)\n")
     results = tmp_path / "results.json"
     assert runner.main(["--results", str(results)], bench_dir=tmp_path) == 1
