@@ -346,6 +346,8 @@ const int HIDDEN_STEPS = 4;
 const float HIDDEN_TOLERANCE_M = 0.02;
 // the back surface this near the opaque one behind it: the liquid lies in that container
 const float CONTAINED_M = 0.005;
+// distances this far apart within one texel's neighbours: an edge between two surfaces
+const float EDGE_M = 0.01;
 uniform vec3 u_key_dir_view;
 uniform vec3 u_key_highlight;  // display colour of the key light's mirror image
 uniform float u_liquid_shininess;
@@ -408,9 +410,17 @@ void main() {
             uv = mix(uv, uv_behind, 1.0 / float(HIDDEN_STEPS + 1 - i));
             z3 = mix(-p3.z, z_opaque, s);
         }
-        // The colour of the texel whose distance was tested: a bilinear read would blend a
-        // nearer edge in (the rim's bright line over the floor behind it).
-        vec4 seen = texelFetch(u_opaque_color, ivec2(clamp(uv * u_size, vec2(0.0), u_size - 1.0)), 0);
+        // Bilinear within one surface; across an edge (the rim's bright line over the floor
+        // behind it) the colour of the texel whose distance was tested, not a blend.
+        ivec2 t00 = ivec2(clamp(floor(uv * u_size - 0.5), vec2(0.0), u_size - 2.0));
+        vec4 d4 = vec4(texelFetch(u_opaque_distance, t00, 0).r,
+                       texelFetch(u_opaque_distance, t00 + ivec2(1, 0), 0).r,
+                       texelFetch(u_opaque_distance, t00 + ivec2(0, 1), 0).r,
+                       texelFetch(u_opaque_distance, t00 + ivec2(1, 1), 0).r);
+        bool one_surface = max(max(d4.x, d4.y), max(d4.z, d4.w)) - min(min(d4.x, d4.y), min(d4.z, d4.w))
+                           < EDGE_M;
+        vec4 seen = one_surface ? texture(u_opaque_color, uv)
+                                : texelFetch(u_opaque_color, ivec2(clamp(uv * u_size, vec2(0.0), u_size - 1.0)), 0);
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
