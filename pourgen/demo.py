@@ -15,7 +15,10 @@ from pourgen.cli import main as cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "out" / "demo"
-DEMO_TRAINING = {"optim.crop_steps": 30, "optim.full_steps": 60, "optim.checkpoint_every": 30}
+#: the smoke config cut to a few minutes; a quarter of the renders left (after the test
+#: quarter) validates, as the comparison scores on validation sequences (the protocol)
+DEMO_TRAINING = {"optim.crop_steps": 30, "optim.full_steps": 60, "optim.checkpoint_every": 30,
+                 "optim.snapshot_every": 30, "data.val_fraction": 0.25}
 
 
 def _run(*args: str) -> None:
