@@ -64,7 +64,7 @@ from pourgen.records import VISIBLE_LIQUID  # noqa: E402
 from pourgen.render.camera import Camera, orbit_pose  # noqa: E402
 from pourgen.render.environments import Environment, environment  # noqa: E402
 from pourgen.render.lighting import tone_map  # noqa: E402
-from pourgen.render.medium import extinction_per_m  # noqa: E402
+from pourgen.render.medium import extinction_per_m, has_medium, scattering_albedo  # noqa: E402
 from pourgen.render.renderer import MATT, TABLE_HALF_SIZE_M, TABLE_TILE_M, LiquidShading, Renderer  # noqa: E402
 from pourgen.render.scene import CONTAINER_CLASSES, SimulationScene  # noqa: E402
 from pourgen.render.sequence import TEXTURE_TILES  # noqa: E402
@@ -134,8 +134,7 @@ class Optics:
     @property
     def albedo(self) -> np.ndarray:
         """The single-scattering albedo sigma_s' / sigma_t per channel (3,), 0 where clear."""
-        sigma_t = extinction_per_m(self.absorption_per_m, self.scattering_per_m)
-        return np.divide(np.asarray(self.scattering_per_m, float), sigma_t, out=np.zeros(3), where=sigma_t > 0)
+        return scattering_albedo(self.absorption_per_m, self.scattering_per_m)
 
     @property
     def turbid(self) -> bool:
@@ -158,9 +157,9 @@ def medium_dict(optics: Optics) -> dict | None:
     (similarity: sigma_s (1 - g) with g = 0). The scene is in metres, so sigma_t is in
     1/m; Mitsuba takes an RGB value in [0, 1], so it gets sigma_t over its largest channel
     and that largest channel as the medium's ``scale``."""
-    sigma_t = extinction_per_m(optics.absorption_per_m, optics.scattering_per_m)
-    if not np.any(sigma_t > 0.0):
+    if not has_medium(optics.absorption_per_m, optics.scattering_per_m):
         return None
+    sigma_t = extinction_per_m(optics.absorption_per_m, optics.scattering_per_m)
     albedo = optics.albedo
     scale = float(sigma_t.max())
     return {"type": "homogeneous", "scale": scale, "phase": {"type": "isotropic"},

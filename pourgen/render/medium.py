@@ -50,6 +50,12 @@ def transmittance(absorption_per_m, scattering_per_m, path_m) -> np.ndarray:
     return np.exp(-np.asarray(path_m, np.float64)[..., None] * sigma_t)
 
 
+def scattering_albedo(absorption_per_m, scattering_per_m) -> np.ndarray:
+    """alpha' = sigma_s' / sigma_t per channel (3,), 0 where the liquid is clear."""
+    sigma_t = extinction_per_m(absorption_per_m, scattering_per_m)
+    return np.divide(np.asarray(scattering_per_m, np.float64), sigma_t, out=np.zeros(3), where=sigma_t > 0)
+
+
 def diffuse_reflectance(absorption_per_m, scattering_per_m, ior: float) -> np.ndarray:
     """R_d per channel (3,): the share of the light entering a deep layer of the liquid
     that leaves it again, diffusely (Jensen et al. 2001, dipole approximation):
@@ -58,8 +64,7 @@ def diffuse_reflectance(absorption_per_m, scattering_per_m, ior: float) -> np.nd
 
     A = (1 + F_dr) / (1 - F_dr), F_dr = -1.440 / n^2 + 0.710 / n + 0.668 + 0.0636 n
     (the diffuse Fresnel reflectance inside a boundary of relative index n)."""
-    sigma_t = extinction_per_m(absorption_per_m, scattering_per_m)
-    albedo = np.divide(np.asarray(scattering_per_m, np.float64), sigma_t, out=np.zeros(3), where=sigma_t > 0)
+    albedo = scattering_albedo(absorption_per_m, scattering_per_m)
     n = float(ior)
     f_dr = -1.440 / n**2 + 0.710 / n + 0.668 + 0.0636 * n
     a = (1.0 + f_dr) / (1.0 - f_dr)

@@ -71,7 +71,6 @@ def flow_radius_m(disc_cells: int, dx_m: float) -> float:
 def _jet(direction: str, size: str, parcels: bool, arch: str):
     """A solver with one nozzle; returns (solver, nozzle centre (m), the radius of its
     flow, :func:`flow_radius_m`)."""
-    from pourgen.sim.inflow import nozzle_cells
     from pourgen.sim.solver import FreeSurfaceLBM
     from pourgen.units import Units
 
@@ -85,9 +84,7 @@ def _jet(direction: str, size: str, parcels: bool, arch: str):
     vmax = math.sqrt(V0_M_S**2 + 2 * G * domain[2])
     units = Units.from_resolution(domain, cells, max_speed_m_s=vmax, free_fall_height_m=0.0)
     s = FreeSurfaceLBM(units, arch=arch, parcels=PARCEL_ROOM if parcels else 0)
-    s.add_inflow(nozzle, R0_M, v)
-    disc, _ = nozzle_cells(s.shape, s.origin_m, s.units.dx_m, nozzle, R0_M, v)
-    r_flow = flow_radius_m(int(disc.sum()) // 2, s.units.dx_m)  # (the disc is two layers deep)
+    r_flow = flow_radius_m(s.add_inflow(nozzle, R0_M, v), s.units.dx_m)
     if parcels:
         # the nozzle's cells, and the pool on the floor, are the grid's
         pose = np.eye(4)

@@ -28,6 +28,8 @@ from pourgen.sim import tiles as T
 
 #: the nozzle's solid ring, cells beyond the disc's radius
 WALL_CELLS = 1.5
+#: the disc's depth in cells: the exit and the layer upstream of it
+LAYERS = 2
 
 
 def nozzle_cells(shape: tuple, origin_m, dx_m: float, centre_m, radius_m: float,
@@ -61,7 +63,7 @@ def nozzle_cells(shape: tuple, origin_m, dx_m: float, centre_m, radius_m: float,
         return np.moveaxis(np.broadcast_to(np.isin(at, which), (shape[across[0]], shape[across[1]], shape[axis])),
                            2, axis)
 
-    layers, behind = planes(plane, inner), planes(cap)
+    layers, behind = planes(plane, inner), planes(cap)  # (LAYERS of them)
     inside = r <= radius_m / dx_m
     ring = r <= radius_m / dx_m + WALL_CELLS
     disc = layers & inside

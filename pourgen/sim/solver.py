@@ -318,10 +318,11 @@ class FreeSurfaceLBM:
         occ.from_numpy(grid.occupancy.astype(np.uint8))
         self._moving[name] = _Moving(grid=grid, occ=occ, code=code, pose=pose, pose_step=0)
 
-    def add_inflow(self, centre_m, radius_m: float, velocity_m_s) -> None:
+    def add_inflow(self, centre_m, radius_m: float, velocity_m_s) -> int:
         """A nozzle feeding liquid at ``velocity_m_s`` (along one axis) through a disc of
         ``radius_m`` centred at ``centre_m`` (world), with its solid cap and ring
-        (:mod:`pourgen.sim.inflow`). The mass check counts what flows in."""
+        (:mod:`pourgen.sim.inflow`). The mass check counts what flows in. Returns the
+        cells of its exit, whose area times the speed is the flow it feeds."""
         self._require_setup("add_inflow")
         disc, solid = I.nozzle_cells(self.shape, self.origin_m, self.units.dx_m, centre_m,
                                      radius_m, velocity_m_s)
@@ -331,6 +332,7 @@ class FreeSurfaceLBM:
         cells = ((padded[:, 0] * p[0] + padded[:, 1]) * p[1] + padded[:, 2]).astype(np.int32)
         u = self.units.to_lattice_velocity(np.asarray(velocity_m_s, dtype=np.float64))
         self._inflows.append((cells, tuple(float(x) for x in u)))
+        return len(cells) // I.LAYERS
 
     def inflow_mass(self) -> float:
         """Lattice mass the inflows have fed in so far (float64)."""
