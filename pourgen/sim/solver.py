@@ -74,6 +74,15 @@ _TAICHI_ARCH: str | None = None
 MASS_RUNAWAY = 0.05
 #: every this many steps the mass is summed (float64) to catch a runaway.
 MASS_CHECK_EVERY = 64
+#: the tiled step sweeps every cell (the same passes, bit for bit) from this share of its
+#: tiles active on, and returns to the tiles below :data:`BACK_TO_TILES` of it; the share
+#: is read at each mass check. A tile's cells cost more swept from its list than in the
+#: dense loop (a 96^3 box, CPU time a step over the tiles against every cell: 1.0x with a
+#: third of the tiles active, 1.1x at half, 1.2x at three quarters, 1.3x at 0.92), so a
+#: grid nearly all near liquid ran 0.72x the dense step's speed over the tiles
+#: (bench/bench_lbm.py's 128^3 box, 62 % liquid).
+DENSE_FROM = 0.5
+BACK_TO_TILES = 0.75
 _FIRST_MOVING = 2
 #: the blow-up flag's value while no step has blown up
 _NO_BLOW_UP = 2**31 - 1
@@ -241,6 +250,13 @@ class FreeSurfaceLBM:
         self._containers: list = []  # (obstacle name or None, pose, radius_m, z_lo_m, z_hi_m)
         self._inflows: list = []  # (padded linear cells int32, lattice velocity), in order
         self._injected = 0.0  # lattice mass the inflows have added
+        #: the tiled step's active share from which it sweeps every cell (:data:`DENSE_FROM`;
+        #: above 1 never): the fields are the same either way, only the cost differs
+        self.dense_from = DENSE_FROM
+        self._dense_sweep = False  # the tiled step sweeping every cell now
+        self._listed = True  # the tile list holds the cells near liquid now
+        self._chosen = False  # the sweep chosen since the start or a restore
+        self.swept = {"tiles": 0, "dense": 0}  # steps taken each way
 
     # ------------------------------------------------------------------ scene building
     @property
@@ -457,30 +473,52 @@ class FreeSurfaceLBM:
         return rho
 
     def _retile(self) -> None:
-        """List the active tiles from every cell (after the fields changed outside a step)."""
+        """List the active tiles from every cell (after the fields changed outside a step,
+        or after steps that swept every cell and kept no list)."""
         if self.tile:
             ts = self._fields.tiles
             T.mark_all(self._flag, self._mass, ts.mark, ts.tiles, ts.count, ts.size, self.periodic)
+            self._listed = True
+
+    def active_share(self) -> float:
+        """The share of the grid's tiles active for the next step (1 when dense)."""
+        self._start()
+        if not self.tile:
+            return 1.0
+        if not self._listed:
+            self._retile()
+        ts = self._fields.tiles
+        return int(ts.count[0]) / float(np.prod(ts.counts))
+
+    def _choose_sweep(self) -> None:
+        """Sweep every cell from :attr:`dense_from` of the tiles active on, over the tiles
+        again below :data:`BACK_TO_TILES` of it (no switching back and forth about one
+        share)."""
+        share = self.active_share()
+        self._dense_sweep = share >= self.dense_from * (BACK_TO_TILES if self._dense_sweep else 1.0)
 
     def active_mask(self) -> np.ndarray:
         """(nx, ny, nz) bool: the cells the next step sweeps (all of them when dense)."""
         self._start()
         if not self.tile:
             return np.ones(self.shape, dtype=bool)
+        if not self._listed:
+            self._retile()
         ts = self._fields.tiles
         out = np.zeros(self.shape, dtype=np.uint8)
         T.active_mask(ts.mark, ts.tiles, ts.count, ts.size, out)
         return out.astype(bool)
 
-    def _tiled_step(self):
-        """The tiled step's kernels from the current buffer (built once per field set)."""
+    def _tiled_step(self, dense: bool = False):
+        """The tiled step's kernels from the current buffer, over the active tiles or
+        (``dense``) every cell (built once per field set)."""
         key = (self._cur, self.periodic, self._les_c > 0.0, self._sigma > 0.0, self.loop3d,
-               self.parcel_capacity > 0)
+               self.parcel_capacity > 0, dense)
         kernels = self._fields.step_kernels
         if key not in kernels:
             kernels[key] = S.build_free_surface_step(
                 self._fields, self._f[self._cur], self._f[1 - self._cur], periodic=self.periodic,
-                les=key[2], tension=key[3], loop3d=self.loop3d, parcels=key[5])
+                les=key[2], tension=key[3], loop3d=self.loop3d, parcels=key[5], dense=dense)
         return kernels[key]
 
     # ------------------------------------------------------------------ stepping
@@ -522,21 +560,31 @@ class FreeSurfaceLBM:
         self._check_blow_up()
 
     def _step_tiled(self, n: int) -> None:
-        """``n`` steps over the active tiles (:mod:`pourgen.sim.step`; see :meth:`step`)."""
+        """``n`` steps over the active tiles, or over every cell while most tiles are
+        active (:mod:`pourgen.sim.step`; see :meth:`step` and :data:`DENSE_FROM`)."""
         tau0, les_c, g, sigma = self._tau0, self._les_c, self._g, self._sigma
-        kernels = [None, None]
+        kernels = {}
+        if not self._chosen:
+            self._choose_sweep()
+            self._chosen = True
         for _ in range(n):
             if self._inflows:
                 self._feed()
-            kern = kernels[self._cur]
+            dense = self._dense_sweep
+            kern = kernels.get((self._cur, dense))
             if kern is None:
-                kern = kernels[self._cur] = self._tiled_step()
+                kern = kernels[self._cur, dense] = self._tiled_step(dense)
             kern(self.steps + 1, C.Scratch.stamp_id(), tau0, les_c, g, sigma)
+            self._listed = not dense
+            self.swept["dense" if dense else "tiles"] += 1
             self._cur = 1 - self._cur
             self.steps += 1
             if self.steps % MASS_CHECK_EVERY == 0:
                 self._check_blow_up()
                 self._check_mass()
+                self._choose_sweep()
+        if not self._listed:  # the read-outs and the next step read the list
+            self._retile()
         self._check_blow_up()
         self._check_parcel_room()
 
@@ -644,6 +692,8 @@ class FreeSurfaceLBM:
         self._start()
         out = np.zeros(self.shape, dtype=np.float32)
         if self.tile:  # no mass outside the active tiles
+            if not self._listed:
+                self._retile()
             ts = self._fields.tiles
             S.effective_mass_tiled(self._flag, self._mass, self._massex, ts.mark, ts.tiles, ts.count,
                                    ts.size, self.periodic, out)
@@ -807,6 +857,7 @@ class FreeSurfaceLBM:
             mv.pose_step = int(d[f"pose_step/{name}"])
         self._load_parcels(d)
         self._retile()
+        self._chosen = False
 
     def _load_parcels(self, d: dict) -> None:
         ps = self._fields.parcels

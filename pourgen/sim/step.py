@@ -20,7 +20,7 @@ from pourgen.sim import tiles as T
 
 
 def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, tension: bool,
-                            loop3d: bool, parcels: bool = False):
+                            loop3d: bool, parcels: bool = False, dense: bool = False):
     """The kernels of one free-surface step over the active tiles of ``fields`` (a solver's
     field set, with ``tiles``), from the distributions ``fsrc`` into ``fdst``, as
     :meth:`FreeSurfaceLBM.step` does densely; the last leaves the next step's active tiles
@@ -30,7 +30,10 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     with the tile list's rebuild; the scalars as :func:`kernels.stream_collide`. With
     ``parcels`` (``fields.parcels`` a :class:`parcels.ParcelSet`) the last kernel also
     marks the stream cells, stages the births in the third surface pass, and admits, flies
-    and lands the parcels (:mod:`pourgen.sim.parcels`) before the rebuild.
+    and lands the parcels (:mod:`pourgen.sim.parcels`) before the rebuild. With ``dense``
+    the same passes sweep every interior cell, in the dense kernels' loop order, and no
+    tile list is kept (the solver lists the tiles again before it reads them,
+    :meth:`FreeSurfaceLBM._retile`): for a grid most of whose tiles are active.
 
     Three kernels, not one: taichi's IR optimisation of a kernel grows faster than its
     size, and the whole step in one kernel took minutes to build."""
@@ -41,6 +44,14 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     iprm, fprm = fields.iparams, fields.fparams
     ps = fields.parcels
     periodic = tuple(bool(p) for p in periodic)
+
+    @ti.func
+    def each(fn: ti.template(), n):
+        """A pass over the active tiles' cells, or over every cell with ``dense``."""
+        if ti.static(dense):
+            T.each_interior_cell(fn, n, loop3d)
+        else:
+            T.each_active_cell(fn, n, mark, tiles, count, size, loop3d)
 
     @ti.func
     def stream_collide(i, j, k):
@@ -66,17 +77,18 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     def surface_3(i, j, k):
         n = K.interior(flag)
         K._surface_3_cell(i, j, k, n, flag, mass, massex, phi, rho, periodic, births)
-        if T.occupied(flag[i, j, k], mass[i, j, k]):
-            T.mark_around(i, j, k, n, mark, size, periodic)
+        if ti.static(not dense):
+            if T.occupied(flag[i, j, k], mass[i, j, k]):
+                T.mark_around(i, j, k, n, mark, size, periodic)
 
     @ti.func
     def mark_stream(i, j, k):
         P.mark_stream_cell(i, j, k, K.interior(flag), flag, mass, phi, fdst, fprm[2], ps, periodic)
 
     # the curvature passes read no distributions: one kernel serves both buffers
-    key = ("curvature", periodic, loop3d)
+    key = ("curvature", periodic, loop3d, dense)
     if tension and key not in fields.step_kernels:
-        fields.step_kernels[key] = _curvature_kernel(fields, periodic, loop3d)
+        fields.step_kernels[key] = _curvature_kernel(fields, periodic, loop3d, dense)
     curvature = fields.step_kernels.get(key)
 
     @ti.kernel
@@ -86,22 +98,23 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
         fprm[1] = les_c
         fprm[2] = g
         fprm[3] = sigma
-        T.each_active_cell(stream_collide, K.interior(flag), mark, tiles, count, size, loop3d)
+        each(stream_collide, K.interior(flag))
 
     @ti.kernel
     def convert():
         n = K.interior(flag)
         if ti.static(parcels):
-            T.each_active_cell(mark_stream, n, mark, tiles, count, size, loop3d)
-        T.each_active_cell(surface_1, n, mark, tiles, count, size, loop3d)
-        T.each_active_cell(surface_2, n, mark, tiles, count, size, loop3d)
-        T.each_active_cell(surface_3, n, mark, tiles, count, size, loop3d)
+            each(mark_stream, n)
+        each(surface_1, n)
+        each(surface_2, n)
+        each(surface_3, n)
         if ti.static(parcels):
             P.admit_births(ps, iprm[0], mass, mark, size, periodic)
             P.pull_threads(ps, fprm[3], (fprm[0] - 0.5) / 3.0)
             P.fly(ps, flag, fprm[2], periodic)
             P.deposit(ps, fdst, flag, bulk, mass, massex, phi, rho, mark, size, periodic)
-        T.rebuild_list(mark, tiles, count)
+        if ti.static(not dense):
+            T.rebuild_list(mark, tiles, count)
 
     def step(step_no: int, sid: int, tau0: float, les_c: float, g: float, sigma: float) -> None:
         if tension:
@@ -112,9 +125,10 @@ def build_free_surface_step(fields, fsrc, fdst, *, periodic: tuple, les: bool, t
     return step
 
 
-def _curvature_kernel(fields, periodic: tuple, loop3d: bool):
+def _curvature_kernel(fields, periodic: tuple, loop3d: bool, dense: bool = False):
     """The five curvature passes (:func:`curvature.interface_curvature`) as one kernel
-    ``curvature(sid)``, the interface cells collected from the active tiles only."""
+    ``curvature(sid)``, the interface cells collected from the active tiles only (from
+    every cell with ``dense``)."""
     flag, phi, normal, curv, sc = fields.flag, fields.phi, fields.normal, fields.curv, fields.scratch
     ts = fields.tiles
     mark, tiles, count, size = ts.mark, ts.tiles, ts.count, ts.size
@@ -127,7 +141,10 @@ def _curvature_kernel(fields, periodic: tuple, loop3d: bool):
     def curvature(sid: ti.i32):
         n = K.interior(flag)
         sc.count[0] = 0
-        T.each_active_cell(collect, n, mark, tiles, count, size, loop3d)
+        if ti.static(dense):
+            T.each_interior_cell(collect, n, loop3d)
+        else:
+            T.each_active_cell(collect, n, mark, tiles, count, size, loop3d)
         sc.count[1] = 0
         for t in range(sc.count[0]):
             C.mark_near_at(t, flag, sc.cells, sc.near, sc.count, sc.stamp, sid, periodic)

@@ -159,6 +159,20 @@ def each_active_cell(fn: ti.template(), n, mark: ti.template(), tiles: ti.templa
 
 
 @ti.func
+def each_interior_cell(fn: ti.template(), n, loop3d: ti.template()):
+    """Call ``fn(i, j, k)`` for every interior cell, as the dense kernels loop: a thread
+    per (i, j) column walking k on the CPU, a thread per cell on a GPU (``loop3d``).
+    Called at a kernel's top level, this is one parallel loop."""
+    if ti.static(loop3d):
+        for i, j, k in ti.ndrange((1, n[0] + 1), (1, n[1] + 1), (1, n[2] + 1)):
+            fn(i, j, k)
+    else:
+        for i, j in ti.ndrange((1, n[0] + 1), (1, n[1] + 1)):
+            for k in range(1, n[2] + 1):
+                fn(i, j, k)
+
+
+@ti.func
 def rebuild_list(mark: ti.template(), tiles: ti.template(), count: ti.template()):
     """The marked tiles into tiles[0 : count[0]]; the marks cleared for the next step."""
     count[0] = 0
