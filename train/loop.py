@@ -98,6 +98,10 @@ RESUME_RULES: dict[str, str] = {
     "threads": TAKEN,
     "optim.init_from": KEPT,  # the weights it started from are the ones it was trained from
 }
+#: the keys of :data:`RESUME_RULES` that change what a finished run would have become
+#: (how long it trains, which snapshots it could choose from): a finished run trained
+#: with other values is not reused
+FINISHED_RULES = ("optim.crop_steps", "optim.full_steps", "optim.snapshot_every")
 
 
 @dataclass(frozen=True)
@@ -218,6 +222,19 @@ def resumed_config(ckpt: Mapping[str, Any], cfg: TrainConfig, model: str, task: 
     return config_from_dict(merged)
 
 
+def check_finished(ckpt: Mapping[str, Any], cfg: TrainConfig, model: str, task: str, where: Path) -> None:
+    """A UserError unless the finished run ``ckpt`` (read from ``where``) is what
+    training ``model`` on ``task`` with ``cfg`` would give: the same network and task and
+    every key the same but how it reported and ran (:data:`RESUME_RULES` less
+    :data:`FINISHED_RULES`)."""
+    changed = _diff(ckpt["config"], config_to_dict(cfg))
+    refused = [k for k in changed if k not in RESUME_RULES or k in FINISHED_RULES]
+    if refused or (ckpt["model"], ckpt["task"]) != (model, task):
+        raise UserError(f"{where} is a finished {ckpt['model']} {ckpt['task']} run that differs in "
+                        f"{', '.join(refused) or 'model/task'}: train into another folder, or remove "
+                        "the run to train it again")
+
+
 def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_dir: Path,
           model: str, task: str, overrides: Overrides | list[str] | None = None,
           resume: bool = False, label: str = "") -> Path:
@@ -227,7 +244,8 @@ def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_
     as ``--set`` texts or as :func:`train.config.parse_sets` parsed them; time spans in
     seconds (``model.window_s``, ``optim.unroll_s``) are converted to frames at the
     dataset's frame rate. With ``resume``, continues from ``OUT/last.pt`` (a finished run
-    returns at once; :data:`RESUME_RULES` says what may change); without it, an
+    returns at once where it was trained as asked, :func:`check_finished`;
+    :data:`RESUME_RULES` says what may change); without it, an
     ``out_dir`` that already holds a run is an error. ``label``: the name the run is
     scored under (default ``model``; e.g. ``cnn_frames``, a cnn given the lstm's labelled
     frames per update).
@@ -240,6 +258,7 @@ def train(config: Path | str | Mapping[str, Any] | None, dataset_dir: Path, out_
     final, last = out_dir / "final.pt", out_dir / "last.pt"
     ckpt = None
     if resume and final.is_file():
+        check_finished(load_checkpoint(final), cfg, model, task, final)
         return final
     if resume and last.is_file():
         ckpt = load_checkpoint(last)

@@ -71,6 +71,14 @@ def test_resume_continues_exactly(synthetic_dataset, tmp_path):
     assert (tmp_path / "whole" / "crop.pt").is_file() and any((tmp_path / "whole" / "tb").iterdir())
     with pytest.raises(UserError, match="already holds a training run"):
         train(TINY, synthetic_dataset, tmp_path / "whole", "mfcnn", "detection", {}, False)
+    # a finished run is reused only where it was trained as asked
+    assert train(TINY, synthetic_dataset, tmp_path / "whole", "mfcnn", "detection",
+                 {"optim.log_every": 2, "threads": 2}, True) == whole
+    for change in ({"optim.lr": 0.5}, {"optim.full_steps": 6}, {"data.val_fraction": 0.25}):
+        with pytest.raises(UserError, match="finished mfcnn detection run that differs in"):
+            train(TINY, synthetic_dataset, tmp_path / "whole", "mfcnn", "detection", change, True)
+    with pytest.raises(UserError, match="finished mfcnn detection run that differs in model/task"):
+        train(TINY, synthetic_dataset, tmp_path / "whole", "cnn", "detection", {}, True)
     with pytest.raises(UserError, match="cannot resume"):
         (tmp_path / "whole" / "final.pt").unlink()
         train(TINY, synthetic_dataset, tmp_path / "whole", "mfcnn", "detection",
