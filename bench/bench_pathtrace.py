@@ -83,10 +83,16 @@ LIBLLVM = "/usr/lib/x86_64-linux-gnu/libLLVM-19.so"  # Debian's libllvm19
 WATER_IOR = 1.33
 LIQUIDS = ("water", "apple_juice", "coffee", "milk")  # clear, tinted, dark, turbid
 # Each environment with the turn about world z it is seen at (the courtyard: its low sun
-# at the camera's right, the building behind the scene). The studio: indoors, a dark room
-# lit by a few softboxes, none of them a pinpoint (the interior's lamps, 0.001 sr, leave
-# anything seen through a liquid unconverged at any affordable number of samples).
-ENVIRONMENTS = {"courtyard": 200.0, "studio": 0.0}
+# at the camera's right, the building behind the scene). The sunset: an open waterfront,
+# the sun on the horizon and a clear sky, the most even light of the built-in maps (8 % of
+# its light from its brightest 0.1 sr; the courtyard's 19 %). The studio (a dark room lit
+# by softboxes, 87 % of its light from 0.1 sr) is traced on request only: a dielectric
+# surface blocks the path tracer's light sampling, so light reaches what lies in or under
+# the liquid only along paths that leave it and meet a softbox by chance, and its
+# reference stays fireflies at any affordable number of samples (the interior's lamps,
+# 0.001 sr, the more so).
+ENVIRONMENTS = {"courtyard": 200.0, "sunset": 0.0, "studio": 0.0}
+DEFAULT_ENVIRONMENTS = ("courtyard", "sunset")
 FIRST = ("water", "courtyard")  # the case the check began with, under its first names
 VIEWPOINT, TEXTURE, TABLE = 10, 3, 0
 # Surfaces only: a ray through clear liquid meets a few of them. In milk (albedo 0.999) the
@@ -401,7 +407,8 @@ def main() -> None:
     parser.add_argument("--frames", default="8,12,16,20,24,28", help="frames of the 30-frame synthetic pour")
     parser.add_argument("--liquids", default=",".join(LIQUIDS), help="water (clear, IOR 1.33) or names of "
                         "pourgen.liquids")
-    parser.add_argument("--environments", default=",".join(ENVIRONMENTS), help=f"of {', '.join(ENVIRONMENTS)}")
+    parser.add_argument("--environments", default=",".join(DEFAULT_ENVIRONMENTS),
+                        help=f"of {', '.join(ENVIRONMENTS)}")
     parser.add_argument("--figure", type=Path, default=FIGURE, help="water's frames in the courtyard")
     parser.add_argument("--liquids-figure", type=Path, default=LIQUIDS_FIGURE,
                         help=f"frame {LIQUIDS_FIGURE_FRAME} of every liquid in every environment")
