@@ -111,6 +111,10 @@ TURBID_SPP_SHARE = 0.25
 # Water in the courtyard is traced whole (its figures cover the rest of the image too);
 # the other cases only over the box around the liquid, this many pixels wider.
 CROP_MARGIN_PX = 8
+# The liquid's vertices this near a container's surface are moved this far behind it
+# (touching_walls): water lies against its bowl, with no film of air between.
+CONTACT_GAP_M = 0.003
+CONTACT_DEPTH_M = 0.0005
 # Mitsuba's envmap looks a local direction up at (atan2(x, -z) / 2pi, acos(y) / pi); ours a
 # world one at (atan2(y, x) / 2pi + 1/2, acos(z) / pi): local = (-y, z, x).
 ENV_TO_MITSUBA = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
@@ -217,6 +221,69 @@ def _write_ply(path: Path, vertices: np.ndarray, faces: np.ndarray, uv: np.ndarr
     return str(path)
 
 
+def touching_walls(liquid, solids: list) -> object:
+    """``liquid`` (a MeshData) with every vertex that lies in front of a container's
+    surface by less than :data:`CONTACT_GAP_M` moved just behind it (``CONTACT_DEPTH_M``).
+    The marched surface stops short of the walls it lies against (the synthetic pool's
+    bottom 1-2 mm above the bowl), and for the path tracer a film of air under water is
+    real: light meeting it beyond the critical angle is reflected whole, so the floor
+    would read darker and the pool brighter than water in contact with its bowl. Our
+    renderer reads the surfaces behind the liquid on screen and is untouched by a gap.
+    ``solids``: world-frame trimesh meshes of the containers."""
+    import trimesh
+
+    from pourgen.render.meshes import mesh_from_arrays
+
+    v = np.asarray(liquid.vertices, np.float64).copy()
+    for solid in solids:
+        closest, distance, tri = trimesh.proximity.closest_point_naive(solid, v)
+        normal = solid.face_normals[tri]
+        in_front = np.einsum("ij,ij->i", v - closest, normal) > 0.0
+        near = in_front & (distance < CONTACT_GAP_M)
+        v[near] = closest[near] - normal[near] * CONTACT_DEPTH_M
+    return mesh_from_arrays(v.astype(np.float32), liquid.faces, liquid.closed)
+
+
+def world_trimesh(mesh, pose) -> object:
+    """A container's body-frame MeshData at ``pose`` as a world-frame trimesh mesh."""
+    import trimesh
+
+    pose = np.asarray(pose, np.float64)
+    return trimesh.Trimesh(np.asarray(mesh.vertices, np.float64) @ pose[:3, :3].T + pose[:3, 3], mesh.faces,
+                           process=False)
+
+
+def cylindrical_uv(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Our shader's wrap of a container's texture as per-vertex coordinates a path tracer
+    interpolates over each triangle: (vertices, faces, uv). Our shader takes u = atan2(y,
+    x) / 2pi, v = z (body metres, then tiled) at each fragment. Shared vertices give the
+    same wherever u is smooth across a face; two kinds of face get corners of their own
+    (copies of their vertices) so that interpolating them gives ours too: one across the
+    seam, where u would run back through the whole texture (its u unwrapped to one side),
+    and one touching the axis (a bowl floor's centre vertex, atan2(0, 0) = 0), where u
+    would spread from 0 outwards, rings where we draw spokes (that corner takes the mean
+    u of the other two). Mitsuba reads v = 0 at an image's top row as GL does, so the same
+    (u, v) is the same texel."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    u_vertex = np.arctan2(v[:, 1], v[:, 0]) / (2 * math.pi)
+    u = u_vertex[f]  # (F, 3)
+    on_axis = np.hypot(v[:, 0], v[:, 1])[f] < 1e-9
+    seam = u.max(axis=1) - u.min(axis=1) > 0.5
+    own = seam | on_axis.any(axis=1)
+    u = np.where(seam[:, None] & (u < 0.0), u + 1.0, u)
+    off = ~on_axis
+    mean_u = (u * off).sum(axis=1, keepdims=True) / np.maximum(off.sum(axis=1, keepdims=True), 1)
+    u = np.where(on_axis, mean_u, u)
+    copies = f[own].reshape(-1)
+    out_v = np.concatenate([v, v[copies]])
+    out_uv = np.concatenate([np.stack([u_vertex, v[:, 2]], axis=1),
+                             np.stack([u[own].reshape(-1), v[copies, 2]], axis=1)])
+    out_f = f.copy()
+    out_f[own] = len(v) + np.arange(3 * int(own.sum())).reshape(-1, 3)
+    return out_v, out_f, out_uv
+
+
 def _bitmap_texture(mi, image: np.ndarray, scale: tuple[float, float]) -> dict:
     """An sRGB 8-bit image as a tiled Mitsuba texture; ``scale`` tiles per unit of uv."""
     return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(image)), "filter_type": "bilinear",
@@ -247,12 +314,9 @@ def mitsuba_scene(mi, tmp: Path, camera: Camera, env: Environment, rotation_deg:
                         "to_world": mi.ScalarTransform4f(env_to_world.tolist())},
     }
     for name, (mesh, pose, texture, tiles) in containers.items():
-        body = mesh.vertices.astype(np.float64)
-        # Our shader's wrap: u = atan2(y, x) / 2pi * tiles, v = -z * tiles per metre; Mitsuba
-        # reads v = 0 at an image's top row as GL does, so the same (u, v) is the same texel.
-        uv = np.stack([np.arctan2(body[:, 1], body[:, 0]) / (2 * math.pi), body[:, 2]], axis=1)
+        body, faces, uv = cylindrical_uv(mesh.vertices, mesh.faces)
         world = body @ pose[:3, :3].T + pose[:3, 3]
-        scene[name] = {"type": "ply", "filename": _write_ply(tmp / f"{name}.ply", world, mesh.faces, uv),
+        scene[name] = {"type": "ply", "filename": _write_ply(tmp / f"{name}.ply", world, faces, uv),
                        "face_normals": False,
                        "bsdf": {"type": "diffuse", "reflectance": _bitmap_texture(mi, texture, (tiles[0], -tiles[1]))}}
     table_tex = table_texture(TABLE)
@@ -337,6 +401,7 @@ def run_environment(mi, env_name: str, liquids: list[Optics], frames: list[int],
         renderer.set_light(rotation_deg)
         for k in frames:
             poses, liquid = scene.frame_poses(k), scene.liquid(k)
+            liquid = touching_walls(liquid, [world_trimesh(scene.containers[n], poses[n]) for n in scene.containers])
             negative = renderer.render(camera, poses, None, liquids[0].shading, backdrop_m)
             containers = {n: (m, np.asarray(poses[n], float), textures[n], TEXTURE_TILES)
                           for n, m in scene.containers.items()}

@@ -79,3 +79,24 @@ def contacts(footprints) -> np.ndarray:
         radius = max(radius_m, 1e-3)
         out[i] = (base[0], base[1], radius, CONTACT_DARKENING * math.exp(-height / (0.25 * radius)))
     return out
+
+
+def submerged_share(env, ior: float) -> np.ndarray:
+    """(3,) the share of the environment's light a level surface keeps under a level
+    liquid surface of index ``ior``: the upper hemisphere's irradiance with each
+    direction's radiance times its Fresnel transmission into the liquid (Schlick's, F0 of
+    the IOR), against the same without the liquid. Light arriving low (a sun on the
+    horizon) is mostly reflected off the liquid, so a pool's floor is lit less than the
+    dry floor beside it. The same for any turn of the environment about z."""
+    radiance = np.asarray(env.radiance, np.float64)
+    h = radiance.shape[0]
+    theta = (np.arange(h) + 0.5) / h * math.pi  # from the zenith, row by row
+    upper = theta < math.pi / 2.0
+    cos = np.cos(theta[upper])
+    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    transmitted = 1.0 - (f0 + (1.0 - f0) * (1.0 - cos) ** 5)
+    weight = cos * np.sin(theta[upper])  # cos theta dOmega per row (the row's width cancels)
+    rows = radiance[upper].mean(axis=1)  # (rows, 3) mean radiance per row
+    dry = (rows * weight[:, None]).sum(axis=0)
+    wet = (rows * (weight * transmitted)[:, None]).sum(axis=0)
+    return np.where(dry > 0.0, wet / np.maximum(dry, 1e-30), 1.0 - f0)

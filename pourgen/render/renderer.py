@@ -44,6 +44,8 @@ AMODAL_MASKS = {VISIBLE_POURER: (True, False, False, False), VISIBLE_TARGET: (Fa
 ALL = (True, True, True, True)
 FAR_DISTANCE_M = 1.0e6  # the shadow map's "nothing here"
 ENV_BACKDROP_DISTANCE_M = 0.8 * FAR_M
+_BENEATH = "beneath"  # the programs' key of the surfaces under the liquid (with the surface kind)
+BENEATH_MARGIN_PX = 8  # the surfaces under the liquid are drawn this far around its projection
 REFLECTION_STEP_M = 0.015  # 16 steps: what a reflection meets within 24 cm is found on screen
 MATT, SATIN = Material(0.0, 1.0), Material(0.04, 0.25)
 # The texture each backdrop surface shows: a video frame, or what passes over the environment.
@@ -152,6 +154,11 @@ class Renderer:
             "amodal": program(shaders.AMODAL_FS),
             "shadow": program(shaders.SHADOW_FS),
         }
+        # the opaque surfaces again, those nearer than the liquid's back surface peeled
+        # away: what the liquid's refraction sees (the floor of a pool behind the rim)
+        for surface in Surface:
+            self.progs[_BENEATH, surface] = program(shaders.opaque_fs(surface, beneath=True),
+                                                    shaders.opaque_vs(surface))
 
         def target(components: int, dtype: str = "f1", linear: bool = False):
             tex = ctx.texture(size, components, dtype=dtype)
@@ -164,6 +171,8 @@ class Renderer:
         self.opaque_distance = target(1, "f4")
         self.opaque_irradiance = target(4, "f2")
         self.back = target(4, "f4")
+        self.beneath_color = target(4, linear=True)
+        self.beneath_distance = target(1, "f4")
         self.out_rgb, self.out_labels, self.out_depth = target(4), target(4), target(1, "u2")
         depth = ctx.depth_renderbuffer(size)
         outputs = [self.out_rgb, self.out_labels, self.out_depth]
@@ -173,6 +182,7 @@ class Renderer:
         self.front_fbo.color_mask = (ALL, (False, False, False, True), ALL)  # labels: the class only
         self.back_fbo = ctx.framebuffer([self.back, self.out_labels], ctx.depth_renderbuffer(size))
         self.back_fbo.color_mask = (ALL, (False, False, True, False))  # labels: the liquid mask only
+        self.beneath_fbo = ctx.framebuffer([self.beneath_color, self.beneath_distance], ctx.depth_renderbuffer(size))
         self.amodal_fbo = ctx.framebuffer([self.out_labels])
         self.plain_fbo = ctx.framebuffer([target(4)], ctx.depth_renderbuffer(size))
         self.shadow_map = ctx.texture((shadows.SHADOW_MAP_PX, shadows.SHADOW_MAP_PX), 2, dtype="f4")
@@ -196,6 +206,8 @@ class Renderer:
         self.set_texture(Texture.PLAIN_LIQUID, np.full((2, 2, 3), 200, np.uint8))
         self.env: Environment | None = None
         self.env_texture = None
+        self._submerged = None  # (environment, IOR, lighting.submerged_share of them)
+        self.beneath_box = (0, 0, 0, 0)  # where the surfaces under the liquid were last drawn
         self.backdrop_surface = Surface.BACKDROP
         self.liquid_transmittance = 1.0
         self.set_environment_radiance("uniform", np.full((8, 16, 3), 0.5, np.float32))
@@ -371,7 +383,10 @@ class Renderer:
 
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
                      poses: dict[str, np.ndarray], backdrop_distance_m: float, shadow: shadows.ShadowFrame,
-                     plain_liquid: bool = False) -> None:
+                     plain_liquid: bool = False, beneath: bool = False) -> None:
+        """The opaque surfaces into ``fbo``; with ``beneath``, only those not nearer than
+        the liquid's back surface (its back pass drawn first) and within
+        :attr:`beneath_box`, which its refraction reads."""
         ctx = self.ctx
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -379,10 +394,16 @@ class Renderer:
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
         self.env_texture.use(location=1)
         self.shadow_map.use(location=2)
-        self._upload_sky(poses)
+        if beneath:
+            self.back.use(location=3)
+        else:
+            self._upload_sky(poses)
         contacts = lighting.contacts([(poses[n], c.corners, c.radius_m) for n, c in self.containers.items()])
         for surface in Surface:
-            prog = self.progs[surface]
+            prog = self.progs[(_BENEATH, surface) if beneath else surface]
+            if beneath:
+                _set(prog, "u_liquid_back", 3)
+                _set(prog, "u_box", np.array(self.beneath_box, float))
             _set(prog, "u_view", view)
             _set(prog, "u_proj", proj)
             _set(prog, "u_eye_world", camera.pose[:3, 3])
@@ -399,17 +420,17 @@ class Renderer:
                               (1.0, 1.0), float(VISIBLE_LIQUID), material=MATT)
         for name, c in self.containers.items():
             self._draw_opaque(Surface.CONTAINER, c.gpu, self.textures.get(Texture.CONTAINER, name), poses[name],
-                              (c.tiles[0], -c.tiles[1]), float(c.visible_class), material=c.material)
+                              (c.tiles[0], -c.tiles[1]), float(c.visible_class), material=c.material, beneath=beneath)
         tile = 1.0 / TABLE_TILE_M
         self._draw_opaque(Surface.TABLE, self.table, self.textures.get(Texture.TABLE), np.eye(4), (tile, tile),
-                          float(VISIBLE_NONE), material=self.table_material)
+                          float(VISIBLE_NONE), material=self.table_material, beneath=beneath)
         # A video frame is a picture behind the scene; the environment is at infinity, so
         # its backdrop stands behind the whole table (near the far plane).
         surface = self.backdrop_surface
         distance = ENV_BACKDROP_DISTANCE_M if surface is Surface.BACKDROP_ENV else backdrop_distance_m
         model, scale, offset = self._backdrop_model(camera, distance)
         texture = self.textures.get(BACKDROP_TEXTURES[surface])
-        self._draw_opaque(surface, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset)
+        self._draw_opaque(surface, self.backdrop, texture, model, scale, float(VISIBLE_NONE), offset, beneath=beneath)
 
     def _shadow_uniforms(self, prog, shadow: shadows.ShadowFrame) -> None:
         _set(prog, "u_light_matrix", shadow.to_map)
@@ -419,8 +440,9 @@ class Renderer:
         _set(prog, "u_liquid_transmittance", self.liquid_transmittance)
 
     def _draw_opaque(self, surface: Surface, gpu: GpuMesh, texture, model, scale, cls: float,
-                     offset=(0.0, 0.0), material: Material = MATT) -> None:
-        prog = self.progs[surface]
+                     offset=(0.0, 0.0), material: Material = MATT, beneath: bool = False) -> None:
+        key = (_BENEATH, surface) if beneath else surface
+        prog = self.progs[key]
         texture.use(location=0)
         _set(prog, "u_model", np.asarray(model, float))
         _set(prog, "u_tex_scale", np.asarray(scale, float))
@@ -429,10 +451,13 @@ class Renderer:
         _set(prog, "u_f0", float(material.f0))
         _set(prog, "u_roughness", float(material.roughness))
         _set(prog, "u_env_lod", lighting.env_lod(material.roughness, self.env.radiance.shape[1]))
-        gpu.draw(surface)
+        gpu.draw(key)
 
     def _liquid_passes(self, camera: Camera, view: np.ndarray, proj: np.ndarray, shading: LiquidShading,
-                       closed: bool) -> None:
+                       closed: bool, beneath=None) -> None:
+        """The liquid's back surface, then (``beneath``: a callable drawing the opaque
+        surfaces under it, :meth:`_opaque_pass` with ``beneath``) what its refraction
+        sees, then its front surface."""
         ctx = self.ctx
         ctx.enable(self.mgl.DEPTH_TEST)
         ctx.disable(self.mgl.BLEND | self.mgl.CULL_FACE)
@@ -448,6 +473,9 @@ class Renderer:
             ctx.enable(self.mgl.CULL_FACE)
             ctx.cull_face = "front"
         self.liquid.draw(back)
+        if beneath is not None:
+            beneath()
+            self._cull_if(closed)
 
         key = self._front_program(shading)
         prog = self.progs[key]
@@ -459,6 +487,8 @@ class Renderer:
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
         _set(prog, "u_reflection_step_m", REFLECTION_STEP_M)
+        _set(prog, "u_submerged", self._submerged_share(float(shading.ior)))
+        _set(prog, "u_beneath_box", np.array(self.beneath_box, float))
         _set(prog, "u_table_centre", view[:3, 3])   # the table's centre is the world origin
         for name, axis in (("u_table_x", 0), ("u_table_up", 2), ("u_table_y", 1)):
             _set(prog, name, view[:3, axis])
@@ -477,7 +507,9 @@ class Renderer:
         for i, (name, tex) in enumerate([("u_opaque_color", self.opaque_color),
                                          ("u_opaque_distance", self.opaque_distance),
                                          ("u_back", self.back), ("u_env", self.env_texture),
-                                         ("u_opaque_irradiance", self.opaque_irradiance)]):
+                                         ("u_opaque_irradiance", self.opaque_irradiance),
+                                         ("u_beneath_color", self.beneath_color),
+                                         ("u_beneath_distance", self.beneath_distance)]):
             tex.use(location=i)
             _set(prog, name, i)
         # The nearest surface of a closed mesh faces the camera; an open sheet (a clipped
@@ -485,6 +517,30 @@ class Renderer:
         self.front_fbo.use()
         ctx.cull_face = "back"
         self.liquid.draw(key)
+
+    def _beneath_box(self, liquid: MeshData, view: np.ndarray, proj: np.ndarray) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1) window pixels around the liquid's projection, BENEATH_MARGIN_PX
+        wider (the whole image where part of it lies behind the camera); kept for the
+        liquid pass's lookups."""
+        v = np.asarray(liquid.vertices, np.float64)
+        clip = np.hstack([v, np.ones((len(v), 1))]) @ (proj @ view).T
+        size = np.array([self.width, self.height])
+        if np.any(clip[:, 3] <= 1e-6):
+            box = (0, 0, self.width, self.height)
+        else:
+            px = (clip[:, :2] / clip[:, 3:4] * 0.5 + 0.5) * size
+            lo = np.clip(np.floor(px.min(axis=0)) - BENEATH_MARGIN_PX, 0, size).astype(int)
+            hi = np.clip(np.ceil(px.max(axis=0)) + BENEATH_MARGIN_PX, 0, size).astype(int)
+            box = (int(lo[0]), int(lo[1]), int(max(hi[0], lo[0] + 1)), int(max(hi[1], lo[1] + 1)))
+        self.beneath_box = box
+        return box
+
+    def _submerged_share(self, ior: float) -> np.ndarray:
+        """:func:`lighting.submerged_share` of the current environment (kept per IOR)."""
+        kept = self._submerged
+        if kept is None or kept[0] is not self.env or kept[1] != ior:
+            kept = self._submerged = (self.env, ior, lighting.submerged_share(self.env, ior))
+        return kept[2]
 
     def _front_program(self, shading: LiquidShading) -> str:
         """The key of the liquid program for ``shading`` (compiled on first use)."""
@@ -527,7 +583,13 @@ class Renderer:
                                                                  shading.scattering_per_m)
         self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, shadow)
         if has_liquid:
-            self._liquid_passes(camera, view, proj, shading, liquid.closed)
+            self._beneath_box(liquid, view, proj)
+
+            def beneath():  # within the liquid's box on screen: refraction reads the opaque pass outside it
+                self._opaque_pass(self.beneath_fbo, camera, view, proj, poses, backdrop_distance_m, shadow,
+                                  beneath=True)
+            self._liquid_passes(camera, view, proj, shading, liquid.closed,
+                                beneath if shading.ior != 1.0 else None)
         self._amodal_pass(view, proj, poses)
 
         h, w, fbo = self.height, self.width, self.opaque_fbo

@@ -113,6 +113,7 @@ vec3 tone(vec3 radiance) {
 _OPAQUE_FS = """
 #version 330
 #define SURFACE_{kind}
+{beneath}
 const float TAU = 6.28318530718;
 {lighting}
 uniform sampler2D u_texture;
@@ -136,6 +137,11 @@ in vec3 v_world;
 in vec3 v_view;
 in vec3 v_normal_world;
 in vec3 v_light;
+#if defined(BENEATH)
+uniform sampler2D u_liquid_back;   // the liquid's nearest back surface (w: camera-axis distance, 0: none)
+uniform vec4 u_box;                // drawn only within these pixels (x0, y0, x1, y1): around the liquid
+const float BENEATH_TOLERANCE_M = 0.01;  // the floor a pool's back surface lies on (or in) stays
+#endif
 #if defined(SURFACE_CONTAINER)
 in vec4 v_sky;
 #endif
@@ -171,6 +177,13 @@ float contact_occlusion(vec3 p) {
 }
 
 void main() {
+#if defined(BENEATH)
+    // The surfaces under the liquid: whatever lies nearer than the liquid's back surface
+    // here (the near rim of the bowl a pool lies in) is peeled away.
+    if (any(lessThan(gl_FragCoord.xy, u_box.xy)) || any(greaterThanEqual(gl_FragCoord.xy, u_box.zw))) discard;
+    float liquid_back = texelFetch(u_liquid_back, ivec2(gl_FragCoord.xy), 0).w;
+    if (liquid_back > 0.0 && -v_view.z < liquid_back - BENEATH_TOLERANCE_M) discard;
+#endif
 #if defined(SURFACE_CONTAINER)
     vec3 albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
 #elif defined(SURFACE_TABLE)
@@ -248,11 +261,14 @@ class Surface(Enum):
     BACKDROP_ENV = "backdrop_env"  # the environment, with moving objects over it
 
 
-def opaque_fs(surface: Surface) -> str:
-    """The opaque fragment shader for surfaces of kind ``surface``."""
+def opaque_fs(surface: Surface, beneath: bool = False) -> str:
+    """The opaque fragment shader for surfaces of kind ``surface``; with ``beneath``, for
+    the surfaces under the liquid (what lies nearer than the liquid's back surface is
+    discarded), which the liquid's refraction reads."""
     if not isinstance(surface, Surface):
         raise TypeError(f"not an opaque surface kind: {surface!r}")
-    return _OPAQUE_FS.replace("{kind}", surface.name).replace("{lighting}", LIGHTING_GLSL)
+    return (_OPAQUE_FS.replace("{kind}", surface.name).replace("{lighting}", LIGHTING_GLSL)
+            .replace("{beneath}", "#define BENEATH" if beneath else ""))
 
 
 def opaque_vs(surface: Surface) -> str:
@@ -328,12 +344,16 @@ uniform sampler2D u_opaque_color;
 uniform sampler2D u_opaque_distance;
 uniform sampler2D u_opaque_irradiance;  // the light on the opaque surface (a = 1 where there is one)
 uniform sampler2D u_back;
+uniform sampler2D u_beneath_color;     // the opaque pass's colour and distance with what lies nearer than
+uniform sampler2D u_beneath_distance;  // the liquid's back surface peeled away: what refraction sees,
+uniform vec4 u_beneath_box;            // drawn within these pixels (x0, y0, x1, y1; the opaque pass outside)
 uniform mat4 u_proj;
 uniform mat3 u_view_to_world;
 uniform vec2 u_size;
 uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
 uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
+uniform vec3 u_submerged;      // the share of its light a surface under the liquid keeps (lighting.submerged_share)
 uniform vec3 u_table_centre;   // view space: the table top's centre, its normal (up), its x and y axes
 uniform vec3 u_table_up;
 uniform vec3 u_table_x;
@@ -341,7 +361,13 @@ uniform vec3 u_table_y;
 uniform float u_table_half_size_m;
 uniform vec3 u_table_radiance; // the table's mean radiance, lit (lighting.table_radiance)
 const int REFLECTION_STEPS = 16;
+// each of the reflected ray's steps this much longer than the one before (the first 1.7 mm
+// at 0.015 m of u_reflection_step_m: a wall just beside the surface is met, not jumped)
+const float REFLECTION_GROWTH = 1.25;
 const int HIDDEN_STEPS = 4;
+// the refracted ray's steps towards the floor a pool lies on, then halvings of the last
+const int REFRACTION_STEPS = 8;
+const int REFRACTION_HALVINGS = 4;
 // deeper than a floor slopes within a few pixels, shallower than a rim stands over it
 const float HIDDEN_TOLERANCE_M = 0.02;
 // the back surface this near the opaque one behind it: the liquid lies in that container
@@ -360,6 +386,27 @@ in vec3 v_normal_view;
 layout(location = 0) out vec4 o_rgb;
 layout(location = 1) out vec4 o_labels;
 layout(location = 2) out uint o_depth_mm;
+
+bool in_beneath(vec2 px) {
+    return all(greaterThanEqual(px, u_beneath_box.xy)) && all(lessThan(px, u_beneath_box.zw));
+}
+
+// What refraction sees at uv (texel t): the surfaces under the liquid where they were drawn.
+float under_distance(vec2 uv) {
+    return in_beneath(uv * u_size) ? texture(u_beneath_distance, uv).r : texture(u_opaque_distance, uv).r;
+}
+
+float under_distance_texel(ivec2 t) {
+    return in_beneath(vec2(t) + 0.5) ? texelFetch(u_beneath_distance, t, 0).r : texelFetch(u_opaque_distance, t, 0).r;
+}
+
+vec4 under_color(vec2 uv) {
+    return in_beneath(uv * u_size) ? texture(u_beneath_color, uv) : texture(u_opaque_color, uv);
+}
+
+vec4 under_color_texel(ivec2 t) {
+    return in_beneath(vec2(t) + 0.5) ? texelFetch(u_beneath_color, t, 0) : texelFetch(u_opaque_color, t, 0);
+}
 
 vec2 to_pixel(vec3 p) {
     vec4 c = u_proj * vec4(p, 1.0);
@@ -395,6 +442,36 @@ void main() {
         vec3 p2 = v_view + t1 * path_m;
         float beyond = max(z_opaque - z_back, 0.0);
         vec3 p3 = p2 + t2 * (beyond / max(abs(t2.z), 0.05));
+        bool contained = has_back && z_opaque - z_back < CONTAINED_M;
+        if (contained) {
+            // The liquid lies on what is behind it (a pool on a bowl's floor): the ray bent
+            // at the surface meets that floor, marched against the distances of the
+            // surfaces under the liquid up to twice the estimate above, refined by halving.
+            // From a low camera a ray bent steeply down meets a shallow pool's floor far
+            // nearer than the view ray does, behind the container's near rim.
+            float lo = 0.0;
+            float hi = -1.0;
+            for (int i = 1; i <= REFRACTION_STEPS; ++i) {
+                float t = 2.0 * path_m * float(i) / float(REFRACTION_STEPS);
+                vec3 p = v_view + t1 * t;
+                vec2 at = (gl_FragCoord.xy + to_pixel(p) - to_pixel(v_view)) / u_size;
+                if (-p.z >= under_distance(at)) {
+                    hi = t;
+                    break;
+                }
+                lo = t;
+            }
+            if (hi > 0.0) {
+                for (int i = 0; i < REFRACTION_HALVINGS; ++i) {
+                    float t = 0.5 * (lo + hi);
+                    vec3 p = v_view + t1 * t;
+                    vec2 at = (gl_FragCoord.xy + to_pixel(p) - to_pixel(v_view)) / u_size;
+                    if (-p.z >= under_distance(at)) hi = t; else lo = t;
+                }
+                path_m = hi;
+                p3 = v_view + t1 * hi;
+            }
+        }
         vec2 uv = (gl_FragCoord.xy + to_pixel(p3) - to_pixel(v_view)) / u_size;
         // Where something nearer hides the point the ray reaches on screen (the near rim
         // of a bowl over the floor under a shallow pool), step back towards the pixel
@@ -405,7 +482,7 @@ void main() {
         // nearer than that (the rim over a pool deep in a bowl, however close behind it
         // the floor the ray reaches) is never what it sees.
         for (int i = 1; i <= HIDDEN_STEPS; ++i) {
-            if (texture(u_opaque_distance, uv).r > max(z3 - HIDDEN_TOLERANCE_M, z_front)) break;
+            if (under_distance(uv) > max(z3 - HIDDEN_TOLERANCE_M, z_front)) break;
             float s = float(i) / float(HIDDEN_STEPS);
             uv = mix(uv, uv_behind, 1.0 / float(HIDDEN_STEPS + 1 - i));
             z3 = mix(-p3.z, z_opaque, s);
@@ -413,17 +490,20 @@ void main() {
         // Bilinear within one surface; across an edge (the rim's bright line over the floor
         // behind it) the colour of the texel whose distance was tested, not a blend.
         ivec2 t00 = ivec2(clamp(floor(uv * u_size - 0.5), vec2(0.0), u_size - 2.0));
-        vec4 d4 = vec4(texelFetch(u_opaque_distance, t00, 0).r,
-                       texelFetch(u_opaque_distance, t00 + ivec2(1, 0), 0).r,
-                       texelFetch(u_opaque_distance, t00 + ivec2(0, 1), 0).r,
-                       texelFetch(u_opaque_distance, t00 + ivec2(1, 1), 0).r);
+        vec4 d4 = vec4(under_distance_texel(t00),
+                       under_distance_texel(t00 + ivec2(1, 0)),
+                       under_distance_texel(t00 + ivec2(0, 1)),
+                       under_distance_texel(t00 + ivec2(1, 1)));
         bool one_surface = max(max(d4.x, d4.y), max(d4.z, d4.w)) - min(min(d4.x, d4.y), min(d4.z, d4.w))
                            < EDGE_M;
-        vec4 seen = one_surface ? texture(u_opaque_color, uv)
-                                : texelFetch(u_opaque_color, ivec2(clamp(uv * u_size, vec2(0.0), u_size - 1.0)), 0);
+        vec4 seen = one_surface ? under_color(uv)
+                                : under_color_texel(ivec2(clamp(uv * u_size, vec2(0.0), u_size - 1.0)));
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
+        // A surface the liquid lies on (a pool's floor) is lit through the liquid's
+        // surface, which reflects much of the light arriving low (lighting.submerged_share).
+        if (contained) refracted *= u_submerged;
         if (surface < 1.0) refracted = mix(env_radiance(u_view_to_world * t2, 0.0), refracted, surface);
     }
 #endif
@@ -462,14 +542,23 @@ void main() {
         }
     }
     // What the reflected ray meets first on screen (the far wall of the container the
-    // liquid lies in, say): marched in steps against the opaque distances.
+    // liquid lies in, say): marched against the opaque distances in steps that grow from
+    // a few millimetres (the wall beside the surface) to REFLECTION_STEPS times
+    // u_reflection_step_m in all; met where the ray lies behind what is seen by less than
+    // twice its last step.
+    float step_m = u_reflection_step_m * float(REFLECTION_STEPS) * (REFLECTION_GROWTH - 1.0)
+                   / (pow(REFLECTION_GROWTH, float(REFLECTION_STEPS)) - 1.0);
+    float t = 0.0;
     for (int i = 1; i <= REFLECTION_STEPS; ++i) {
-        vec3 p = v_view + r * (float(i) * u_reflection_step_m);
+        t += step_m;
+        vec3 p = v_view + r * t;
         if (p.z > -0.01) break;   // towards or behind the camera
         vec2 uv = to_pixel(p) / u_size;
         if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) break;
         float z_seen = texture(u_opaque_distance, uv).r;
-        if (-p.z > z_seen && -p.z < z_seen + 2.0 * u_reflection_step_m) {
+        bool met = -p.z > z_seen && -p.z < z_seen + 2.0 * step_m;
+        step_m *= REFLECTION_GROWTH;
+        if (met) {
             vec4 hit = texture(u_opaque_color, uv);
             if (hit.a > 0.5) reflected = radiance_of(hit.rgb);
             break;

@@ -59,3 +59,44 @@ def test_the_traced_box_holds_the_liquid_and_stays_in_the_image():
     mask[25:30, 36:40] = True
     x, y, w, h = liquid_crop(mask, 8)
     assert (x, y, x + w, y + h) == (28, 17, 40, 30)
+
+
+def test_the_references_texture_coordinates_interpolate_to_our_wrap():
+    """A disc fanned about the axis (a bowl's floor) and a ring across the seam: at every
+    face's centroid the interpolated u is our shader's atan2(y, x) / 2pi (mod 1) within
+    the face's own angular width, and no face runs u back through the texture."""
+    import math
+
+    import numpy as np
+    from bench_pathtrace import cylindrical_uv
+
+    n = 32
+    angles = np.arange(n) * 2 * math.pi / n
+    ring = np.stack([np.cos(angles), np.sin(angles), np.full(n, 0.01)], axis=1) * [0.05, 0.05, 1.0]
+    vertices = np.vstack([[[0.0, 0.0, 0.01]], ring])
+    faces = np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)])
+    v, f, uv = cylindrical_uv(vertices, faces)
+    centroid_uv = uv[f].mean(axis=1)
+    centroid = v[f].mean(axis=1)
+    want = np.arctan2(centroid[:, 1], centroid[:, 0]) / (2 * math.pi)
+    off = (centroid_uv[:, 0] - want + 0.5) % 1.0 - 0.5
+    assert np.abs(off).max() < 0.5 / n
+    assert (np.ptp(uv[f][..., 0], axis=1) < 1.5 / n).all()  # one face's own width, never the texture
+    assert np.allclose(centroid_uv[:, 1], 0.01)  # v: the height
+
+
+def test_the_references_liquid_lies_against_the_walls_it_nearly_touches():
+    """A vertex 1 mm above a floor goes just under it; one 5 mm above stays; one already
+    inside stays."""
+    import numpy as np
+    import trimesh
+    from bench_pathtrace import CONTACT_DEPTH_M, touching_walls
+
+    from pourgen.render.meshes import mesh_from_arrays
+
+    floor = trimesh.creation.box(extents=(0.2, 0.2, 0.01))  # top face at z = 0.005
+    liquid = mesh_from_arrays(np.array([[0.0, 0.0, 0.006], [0.01, 0.0, 0.010], [0.0, 0.01, 0.0]]),
+                              np.array([[0, 1, 2]]), closed=False)
+    moved = touching_walls(liquid, [floor]).vertices
+    assert np.isclose(moved[0, 2], 0.005 - CONTACT_DEPTH_M, atol=1e-6)
+    assert np.allclose(moved[1:], liquid.vertices[1:])

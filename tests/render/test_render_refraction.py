@@ -1,0 +1,84 @@
+"""What a liquid's refraction reads: the opaque surfaces with those nearer than the
+liquid's back surface peeled away, so a shallow pool seen over its container's near rim
+shows the floor it lies on (the refracted rays bend down to it, behind the rim)."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from render_fixtures import cup
+
+from pourgen.records import VISIBLE_LIQUID, VISIBLE_POURER
+from pourgen.render import lighting
+from pourgen.render.camera import Camera, look_at
+from pourgen.render.gpu import Texture
+from pourgen.render.meshes import mesh_from_arrays
+from pourgen.render.renderer import LiquidShading
+
+W, H = 160, 120
+
+
+def _read(texture, components, dtype):
+    return np.frombuffer(texture.read(), dtype).reshape(texture.size[1], texture.size[0], components)
+
+
+def test_a_pool_behind_the_near_rim_is_read_from_the_floor_it_lies_on(renderer):
+    """A pool 1 cm deep on the floor of a 4 cm cup, seen from 30 degrees above its rim:
+    where the cup's near wall hides the pool, the layer refraction reads lies at the
+    pool's back surface (the floor), where the opaque pass has the wall; where there is
+    no liquid it is the opaque pass itself. It is drawn only in a box around the liquid."""
+    renderer.clear_containers()
+    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
+    renderer.set_texture(Texture.TABLE, np.full((4, 4, 3), 128, np.uint8))
+    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
+    renderer.set_light()
+    pool = trimesh.creation.cylinder(0.034, 0.01, sections=48)
+    pool.apply_translation([0.0, 0.0, 0.004 + 0.005])  # on the cup's bottom, inside its wall
+    pool = mesh_from_arrays(pool.vertices, pool.faces, closed=True)
+    renderer.set_container("pourer", cup(height_m=0.04), np.full((4, 4, 3), 128, np.uint8), VISIBLE_POURER)
+    camera = Camera(W, H, 30.0, look_at(np.array([0.0, -0.3, 0.04 + 0.26 * np.tan(np.radians(30))]),
+                                        np.array([0.0, 0.0, 0.015])))
+    try:
+        frame = renderer.render(camera, {"pourer": np.eye(4)}, pool, LiquidShading(1.33, 0.02, False), 2.0)
+    finally:
+        renderer.clear_containers()  # the session's renderer, as the other tests expect it
+    opaque = _read(renderer.opaque_distance, 1, "f4")[..., 0]
+    beneath = _read(renderer.beneath_distance, 1, "f4")[..., 0]
+    back = _read(renderer.back, 4, "f4")[..., 3]
+    assert (frame.labels[..., 3] == VISIBLE_LIQUID).sum() > 100  # the pool is seen over the rim
+    x0, y0, x1, y1 = renderer.beneath_box
+    assert np.all(beneath[y0:y1, x0:x1] >= opaque[y0:y1, x0:x1] - 1e-4)  # peeling shows what lies farther
+    hidden = (back > 0.0) & (opaque < back - 0.02)  # the wall stands well in front of the pool
+    assert hidden.sum() > 200
+    assert np.abs(beneath[hidden] - back[hidden]).max() < 0.01  # the floor under the pool
+    # drawn in a box around the liquid (texture rows are window rows, as the box is)
+    x0, y0, x1, y1 = renderer.beneath_box
+    inside = np.zeros_like(hidden)
+    inside[y0:y1, x0:x1] = True
+    assert inside[back > 0.0].all() and inside.mean() < 0.5
+    assert np.array_equal(beneath[inside & (back <= 0.0)], opaque[inside & (back <= 0.0)])  # nothing peeled
+
+
+def test_submerged_share_is_the_fresnel_transmission_of_the_sky_it_comes_from():
+    """Light from straight above keeps 1 - F0; a uniform sky keeps the cosine-weighted
+    mean of Schlick's transmission; light from the horizon is nearly all reflected."""
+    class Env:
+        def __init__(self, radiance):
+            self.radiance = radiance
+
+    rows = 256
+    theta = (np.arange(rows) + 0.5) / rows * np.pi
+    f0 = (0.33 / 2.33) ** 2
+    zenith = np.zeros((rows, 8, 3))
+    zenith[0] = 1.0
+    cos_top = np.cos(theta[0])
+    assert np.allclose(lighting.submerged_share(Env(zenith), 1.33), 1 - (f0 + (1 - f0) * (1 - cos_top) ** 5))
+    uniform = np.ones((rows, 8, 3))
+    up = theta < np.pi / 2
+    w = np.cos(theta[up]) * np.sin(theta[up])
+    expected = (w * (1 - (f0 + (1 - f0) * (1 - np.cos(theta[up])) ** 5))).sum() / w.sum()
+    assert np.allclose(lighting.submerged_share(Env(uniform), 1.33), expected)
+    assert 0.85 < expected < 0.95
+    horizon = np.zeros((rows, 8, 3))
+    horizon[rows // 2 - 1] = 1.0  # the last row above the horizon
+    assert lighting.submerged_share(Env(horizon), 1.33).max() < 0.03
