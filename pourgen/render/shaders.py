@@ -364,6 +364,7 @@ const int REFLECTION_STEPS = 16;
 // each of the reflected ray's steps this much longer than the one before (the first 1.7 mm
 // at 0.015 m of u_reflection_step_m: a wall just beside the surface is met, not jumped)
 const float REFLECTION_GROWTH = 1.25;
+const int REFLECTION_HALVINGS = 4;  // of the step in which the reflected ray went behind a surface
 const int HIDDEN_STEPS = 4;
 // the refracted ray's steps towards the floor a pool lies on, then halvings of the last
 const int REFRACTION_STEPS = 8;
@@ -557,12 +558,21 @@ void main() {
         if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) break;
         float z_seen = texture(u_opaque_distance, uv).r;
         bool met = -p.z > z_seen && -p.z < z_seen + 2.0 * step_m;
-        step_m *= REFLECTION_GROWTH;
         if (met) {
+            // where between this step and the last it went behind: halved a few times
+            float lo = t - step_m;
+            float hi = t;
+            for (int k = 0; k < REFLECTION_HALVINGS; ++k) {
+                float mid = 0.5 * (lo + hi);
+                vec3 q = v_view + r * mid;
+                vec2 at = to_pixel(q) / u_size;
+                if (-q.z > texture(u_opaque_distance, at).r) { hi = mid; uv = at; } else lo = mid;
+            }
             vec4 hit = texture(u_opaque_color, uv);
             if (hit.a > 0.5) reflected = radiance_of(hit.rgb);
             break;
         }
+        step_m *= REFLECTION_GROWTH;
     }
     refracted = mix(refracted, reflected, fresnel);
 #endif
