@@ -137,7 +137,10 @@ def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
     """cup-bowl-f90-fast on the test grid while its stream falls (frames 57-75): the mesh's
     volume in the pourer, the target and in flight within 10 % of the solver's (volumes.csv's
     sums), every region holding over 2 % of the liquid; summed over the frames, and each
-    frame within 20 %."""
+    frame within 20 %. The target's pool is two or three cells deep on this grid, and its
+    sum sits near the edge: within 10 % where this was sized (an AVX-512 Xeon), 11.5 % on an
+    AMD EPYC, whose code from Taichi's LLVM rounds differently, so the pour itself differs
+    from its first steps. The target is held to 15 %, the other regions to 10 %."""
     from pourgen.config import SimConfig
     from pourgen.sim import coherence
     from pourgen.sim.lattice import CELL_SOLID
@@ -171,7 +174,7 @@ def test_mesh_volume_per_region_matches_the_solver_on_a_real_pour():
                 sums[name][1] += solver_vol
     assert sums["flight"][1] > 0 and sums["target"][1] > 0
     for name, (mesh_sum, solver_sum) in sums.items():
-        assert mesh_sum == pytest.approx(solver_sum, rel=0.1), name
+        assert mesh_sum == pytest.approx(solver_sum, rel=0.15 if name == "target" else 0.1), name
 
 
 @pytest.mark.parametrize("at_face", [False, True])
