@@ -124,7 +124,8 @@ class GpuMesh:
         self.ibo.write(idata)
 
     def upload_sky(self, sky: np.ndarray) -> None:
-        """Per-vertex sky light (V, 4) float32 (irradiance, open share) for programs that read ``in_sky``."""
+        """Per-vertex sky light (V, 7) float32 (irradiance, open share; the irradiance under a
+        level liquid surface) for programs that read ``in_sky`` (and ``in_sky_wet``)."""
         data = np.ascontiguousarray(sky, dtype="f4").tobytes()
         if self.sky is None:
             self.sky = self.ctx.buffer(data)
@@ -141,8 +142,10 @@ class GpuMesh:
             attrs = [a for a in ("in_position", "in_normal") if prog.get(a, None) is not None]
             fmt = "3f 3f" if "in_normal" in attrs else "3f 12x"
             content = [(self.vbo, fmt, *attrs)]
-            if prog.get("in_sky", None) is not None:
-                content.append((self.sky, "4f", "in_sky"))
+            if prog.get("in_sky_wet", None) is not None:
+                content.append((self.sky, "4f 3f", "in_sky", "in_sky_wet"))
+            elif prog.get("in_sky", None) is not None:
+                content.append((self.sky, "4f 12x", "in_sky"))
             vao = self.vaos[key] = self.ctx.vertex_array(prog, content, self.ibo, 4)
         vao.render(vertices=self.count)
 

@@ -14,6 +14,11 @@ light) above the table's plane, the table's own light below it.
 What a vertex does not see is the container itself; its light comes back after one bounce
 off walls of the container's mean albedo, taking those walls as lit like the vertex (the
 furnace approximation: E = E_sky / (1 - albedo (1 - open))).
+
+Under a level liquid surface the same vertex is lit differently (:func:`submerged_weights`):
+each direction's light crosses the surface, losing its Fresnel reflection (nearly all of
+it for light arriving low, a sun on the horizon), and arrives bent towards the vertical,
+so a wall facing a low light gets little of it and a floor most of what falls from high.
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ class Occlusion:
 
     weights: np.ndarray
     open: np.ndarray
+    normals: np.ndarray  # (V, 3) float32 unit vertex normals, body frame
 
 
 def bake(ctx, program, mesh: MeshData, directions: np.ndarray | None = None) -> Occlusion:
@@ -61,7 +67,8 @@ def bake(ctx, program, mesh: MeshData, directions: np.ndarray | None = None) -> 
     v = mesh.vertices.astype(np.float64)
     n = mesh.normals.astype(np.float64)
     if mesh.empty:
-        return Occlusion(np.zeros((len(v), len(dirs)), np.float32), np.ones(len(v), np.float32))
+        return Occlusion(np.zeros((len(v), len(dirs)), np.float32), np.ones(len(v), np.float32),
+                         np.zeros((len(v), 3), np.float32))
     centre = (v.min(axis=0) + v.max(axis=0)) / 2.0
     radius = float(np.linalg.norm(v - centre, axis=1).max()) * 1.05 + 1e-4
     texel = 2.0 * radius / BAKE_PX
@@ -100,7 +107,9 @@ def bake(ctx, program, mesh: MeshData, directions: np.ndarray | None = None) -> 
             obj.release()
     total = cosines.sum(axis=1, keepdims=True)
     weights = np.where(total > 0, math.pi * cosines * visible / np.maximum(total, 1e-12), 0.0)
-    return Occlusion(weights.astype(np.float32), (weights.sum(axis=1) / math.pi).astype(np.float32))
+    unit = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return Occlusion(weights.astype(np.float32), (weights.sum(axis=1) / math.pi).astype(np.float32),
+                     unit.astype(np.float32))
 
 
 def sky_irradiance(occlusion: Occlusion, directions: np.ndarray, rotation: np.ndarray, env, world_to_env: np.ndarray,
@@ -109,9 +118,63 @@ def sky_irradiance(occlusion: Occlusion, directions: np.ndarray, rotation: np.nd
     container posed by ``rotation`` (3, 3, body -> world): the rest of ``env`` (an
     ``environments.Environment``, turned by ``world_to_env``) above the table's plane,
     ``below_radiance`` (3,) below it, one bounce off the container's own walls of mean
-    ``albedo``."""
+    ``albedo`` (a scalar or per channel (3,): yellow walls light the floor between them yellow)."""
+    return _bounced(occlusion, occlusion.weights @ _radiance(directions, rotation, env, world_to_env, below_radiance),
+                    albedo)
+
+
+def _radiance(directions, rotation, env, world_to_env, below_radiance) -> np.ndarray:
+    """(K, 3) float32: the light arriving from each direction (body frame) at ``rotation``."""
     world = np.asarray(directions, float) @ np.asarray(rotation, float).T
     radiance = env.rest_radiance(world @ np.asarray(world_to_env, float).T)
     radiance[world[:, 2] < 0.0] = below_radiance
-    direct = occlusion.weights @ radiance.astype(np.float32)
-    return direct / (1.0 - albedo * (1.0 - occlusion.open))[:, None]
+    return radiance.astype(np.float32)
+
+
+def _bounced(occlusion: Occlusion, direct: np.ndarray, albedo) -> np.ndarray:
+    """``direct`` (V, 3) with the walls' light, ``albedo`` a scalar or per channel (3,)."""
+    return direct / (1.0 - np.asarray(albedo, np.float32) * (1.0 - occlusion.open)[:, None])
+
+
+def submerged_weights(occlusion: Occlusion, directions: np.ndarray, rotation: np.ndarray,
+                      ior: float) -> tuple[np.ndarray, np.ndarray]:
+    """How the vertices lying under a level surface of a liquid of index ``ior`` are lit,
+    the container posed by ``rotation`` (3, 3, body -> world): (weights (V, K), walls (V,))
+    float32, :attr:`Occlusion.weights` under the liquid and the share (of pi) of the light
+    of walls that a vertex gets. Light from a direction w above the surface (world z > 0)
+    enters it with Schlick's Fresnel transmission T(w_z) and travels on along w' (refracted,
+    steeper); on a vertex of normal n it gives T (n . w') w_z / w'_z of what it gives a
+    surface facing it in air (the beam's cross-section narrows by w_z / w'_z; the radiance
+    gained in the denser medium cancels the solid angle it is squeezed into). Visibility is
+    the dry one (the path's bend at the surface is not traced). The walls in the way shine
+    as in air (:func:`sky_irradiance`'s one bounce), their light entering the same way, so
+    a wet wall in a tipped cup, which sees the sky only low through the opening, still
+    gets the light of the dry walls above the liquid; light from below the table's plane
+    is unchanged."""
+    rotation = np.asarray(rotation, float)
+    w = (np.asarray(directions, float) @ rotation.T).astype(np.float32)  # (K, 3) world
+    n = occlusion.normals @ rotation.T.astype(np.float32)  # (V, 3) world
+    up = w[:, 2] > 0.0
+    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    cos = np.clip(w[:, 2], 0.0, 1.0)
+    transmitted = 1.0 - (f0 + (1.0 - f0) * (1.0 - cos) ** 5)
+    bent = w.copy()
+    bent[:, :2] /= ior
+    bent[:, 2] = np.sqrt(np.maximum(1.0 - (bent[:, :2] ** 2).sum(axis=1), 0.0))
+    gain = (transmitted * cos / np.maximum(bent[:, 2], 1e-6)).astype(np.float32)  # (K,)
+    facing = np.maximum(n @ w.T, 0.0)  # (V, K): the dry weights' cosine
+    d_omega = math.pi / np.maximum(facing.sum(axis=1, keepdims=True), 1e-12)  # each direction's share
+    visible = np.where(facing > 1e-6, occlusion.weights / np.maximum(facing * d_omega, 1e-12), 0.0)
+    wet = np.where(up[None, :], np.maximum(n @ bent.T, 0.0) * gain[None, :], facing) * (facing > 1e-6) * d_omega
+    walls = ((1.0 - visible) * wet).sum(axis=1) / math.pi
+    return (visible * wet).astype(np.float32), walls.astype(np.float32)
+
+
+def submerged_irradiance(occlusion: Occlusion, wet: tuple[np.ndarray, np.ndarray], dry: np.ndarray,
+                         directions: np.ndarray, rotation: np.ndarray, env, world_to_env: np.ndarray,
+                         below_radiance: np.ndarray, albedo: float) -> np.ndarray:
+    """:func:`sky_irradiance` under the liquid, from :func:`submerged_weights` ``wet`` and
+    the irradiance in air ``dry`` (V, 3) (what lights the walls in the way)."""
+    weights, walls = wet
+    direct = weights @ _radiance(directions, rotation, env, world_to_env, below_radiance)
+    return direct + np.asarray(albedo, np.float32) * walls[:, None] * dry

@@ -124,8 +124,9 @@ class _Container:
     corners: np.ndarray
     radius_m: float
     occlusion: occlusion.Occlusion
-    albedo: float
+    albedo: np.ndarray  # (3,) mean linear albedo of its texture per channel
     closed: bool
+    wet: tuple | None = None  # (pose and IOR, occlusion.submerged_weights of them)
 
 
 class Renderer:
@@ -239,7 +240,7 @@ class Renderer:
         if key not in self._baked:
             baked = occlusion.bake(self.ctx, self.progs["shadow"], mesh)
             self._baked = {**dict(list(self._baked.items())[-7:]), key: baked}
-        albedo = float(srgb_to_linear(texture).mean()) if np.asarray(texture).size else 0.0
+        albedo = srgb_to_linear(texture).reshape(-1, 3).mean(axis=0) if np.asarray(texture).size else np.zeros(3)
         closed = not mesh.empty and is_closed(mesh.faces, len(mesh.vertices)) and \
             signed_volume_m3(mesh.vertices, mesh.faces) > 0.0
         self.containers[name] = _Container(gpu, int(visible_class), tiles, material, corners, radius,
@@ -316,16 +317,24 @@ class Renderer:
         crop_u, crop_v = min(1.0, aspect / video_aspect), min(1.0, video_aspect / aspect)
         return model, (crop_u / 2.0, -crop_v / 2.0), (0.5, 0.5)
 
-    def _upload_sky(self, poses: dict[str, np.ndarray]) -> None:
-        """Each container's per-vertex sky light for this frame's pose and environment."""
+    def _upload_sky(self, poses: dict[str, np.ndarray], wet_ior: float | None) -> None:
+        """Each container's per-vertex sky light for this frame's pose and environment, in
+        air and (``wet_ior``: a refracting liquid in the frame) under a level surface of
+        that liquid (:func:`occlusion.submerged_weights`, kept while the pose stands)."""
         below = lighting.table_radiance(self.env, self.table_albedo)
         for name, c in self.containers.items():
             if c.gpu.count == 0:
                 continue
             rotation = np.asarray(poses[name], float)[:3, :3]
-            irradiance = occlusion.sky_irradiance(c.occlusion, self.sky_directions, rotation,
-                                                  self.env, self.env_rotation.T, below, c.albedo)
-            c.gpu.upload_sky(np.hstack([irradiance, c.occlusion.open[:, None]]))
+            args = (self.sky_directions, rotation, self.env, self.env_rotation.T, below, c.albedo)
+            irradiance = occlusion.sky_irradiance(c.occlusion, *args)
+            wet = irradiance
+            if wet_ior is not None:
+                key = (rotation.tobytes(), wet_ior)
+                if c.wet is None or c.wet[0] != key:
+                    c.wet = (key, occlusion.submerged_weights(c.occlusion, self.sky_directions, rotation, wet_ior))
+                wet = occlusion.submerged_irradiance(c.occlusion, c.wet[1], irradiance, *args)
+            c.gpu.upload_sky(np.hstack([irradiance, c.occlusion.open[:, None], wet]))
 
     def _lighting_uniforms(self, prog) -> None:
         env = self.env
@@ -383,11 +392,15 @@ class Renderer:
 
     def _opaque_pass(self, fbo, camera: Camera, view: np.ndarray, proj: np.ndarray,
                      poses: dict[str, np.ndarray], backdrop_distance_m: float, shadow: shadows.ShadowFrame,
-                     plain_liquid: bool = False, beneath: bool = False) -> None:
+                     plain_liquid: bool = False, beneath: bool = False, wet_ior: float | None = None) -> None:
         """The opaque surfaces into ``fbo``; with ``beneath``, only those not nearer than
         the liquid's back surface (its back pass drawn first) and within
-        :attr:`beneath_box`, which its refraction reads."""
+        :attr:`beneath_box`, which its refraction reads, those the liquid lies on lit as
+        under a level surface of it. ``wet_ior``: the liquid's IOR when it refracts (the
+        containers' light under it is made ready in the first pass)."""
         ctx = self.ctx
+        if not beneath:
+            self._upload_sky(poses, wet_ior)
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable(self.mgl.DEPTH_TEST)
@@ -396,14 +409,14 @@ class Renderer:
         self.shadow_map.use(location=2)
         if beneath:
             self.back.use(location=3)
-        else:
-            self._upload_sky(poses)
         contacts = lighting.contacts([(poses[n], c.corners, c.radius_m) for n, c in self.containers.items()])
         for surface in Surface:
             prog = self.progs[(_BENEATH, surface) if beneath else surface]
             if beneath:
                 _set(prog, "u_liquid_back", 3)
                 _set(prog, "u_box", np.array(self.beneath_box, float))
+                _set(prog, "u_ior", float(wet_ior))
+                _set(prog, "u_table_submerged", self._submerged_share(float(wet_ior)))
             _set(prog, "u_view", view)
             _set(prog, "u_proj", proj)
             _set(prog, "u_eye_world", camera.pose[:3, 3])
@@ -487,7 +500,6 @@ class Renderer:
         _set(prog, "u_ior", float(shading.ior))
         _set(prog, "u_reflectivity", float(shading.reflectivity))
         _set(prog, "u_reflection_step_m", REFLECTION_STEP_M)
-        _set(prog, "u_submerged", self._submerged_share(float(shading.ior)))
         _set(prog, "u_beneath_box", np.array(self.beneath_box, float))
         _set(prog, "u_table_centre", view[:3, 3])   # the table's centre is the world origin
         for name, axis in (("u_table_x", 0), ("u_table_up", 2), ("u_table_y", 1)):
@@ -581,13 +593,14 @@ class Renderer:
         shadow = self._shadow_pass(poses, liquid if casts else None, casters)
         self.liquid_transmittance = shadows.liquid_transmittance(shading.ior, shading.absorption_per_m,
                                                                  shading.scattering_per_m)
-        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, shadow)
+        wet_ior = float(shading.ior) if has_liquid and shading.ior != 1.0 else None
+        self._opaque_pass(self.opaque_fbo, camera, view, proj, poses, backdrop_distance_m, shadow, wet_ior=wet_ior)
         if has_liquid:
             self._beneath_box(liquid, view, proj)
 
             def beneath():  # within the liquid's box on screen: refraction reads the opaque pass outside it
                 self._opaque_pass(self.beneath_fbo, camera, view, proj, poses, backdrop_distance_m, shadow,
-                                  beneath=True)
+                                  beneath=True, wet_ior=wet_ior)
             self._liquid_passes(camera, view, proj, shading, liquid.closed,
                                 beneath if shading.ior != 1.0 else None)
         self._amodal_pass(view, proj, poses)

@@ -28,11 +28,14 @@ out vec3 v_normal_view;
 out vec3 v_light;       // where the surface lies in the shadow map (affine: interpolates exactly)
 #if defined(SKY_ATTRIBUTE)
 in vec4 in_sky;         // this vertex's environment irradiance (its own walls in the way), open share
+in vec3 in_sky_wet;     // the same under a level liquid surface (occlusion.submerged_irradiance)
 out vec4 v_sky;
+out vec3 v_sky_wet;
 #endif
 void main() {
 #if defined(SKY_ATTRIBUTE)
     v_sky = in_sky;
+    v_sky_wet = in_sky_wet;
 #endif
     vec4 world = u_model * vec4(in_position, 1.0);
     vec4 view = u_view * world;
@@ -141,9 +144,14 @@ in vec3 v_light;
 uniform sampler2D u_liquid_back;   // the liquid's nearest back surface (w: camera-axis distance, 0: none)
 uniform vec4 u_box;                // drawn only within these pixels (x0, y0, x1, y1): around the liquid
 const float BENEATH_TOLERANCE_M = 0.01;  // the floor a pool's back surface lies on (or in) stays
+// A surface this near behind the liquid's back surface is what the liquid lies on: under it
+const float SUBMERGED_M = 0.005;
+uniform float u_ior;               // the liquid's
+uniform vec3 u_table_submerged;    // the share of its sky light the table keeps under the liquid
 #endif
 #if defined(SURFACE_CONTAINER)
 in vec4 v_sky;
+in vec3 v_sky_wet;
 #endif
 layout(location = 0) out vec4 f_color;     // sampled by the liquid pass
 layout(location = 1) out float f_distance;  // camera-axis distance (m), sampled by the liquid pass
@@ -176,13 +184,34 @@ float contact_occlusion(vec3 p) {
     return ao;
 }
 
+#if defined(BENEATH)
+// The key light's irradiance under a level liquid surface on a surface of normal n, per
+// unit of what it gives a surface facing it in air: the Fresnel transmission of its
+// direction (Schlick's), the beam narrowed as it bends towards the vertical, the cosine
+// to the bent direction (occlusion.submerged_weights does the same for the sky).
+float submerged_key(vec3 n) {
+    float c = u_key_dir.z;
+    if (c <= 0.0) return 0.0;
+    float f0 = (u_ior - 1.0) * (u_ior - 1.0) / ((u_ior + 1.0) * (u_ior + 1.0));
+    float m = 1.0 - c;
+    float transmitted = 1.0 - (f0 + (1.0 - f0) * (m * m) * (m * m) * m);
+    vec2 side = u_key_dir.xy / u_ior;
+    vec3 bent = vec3(side, sqrt(max(1.0 - dot(side, side), 0.0)));
+    return transmitted * c / max(bent.z, 1e-6) * max(dot(n, bent), 0.0);
+}
+#endif
+
 void main() {
+    bool submerged = false;
 #if defined(BENEATH)
     // The surfaces under the liquid: whatever lies nearer than the liquid's back surface
     // here (the near rim of the bowl a pool lies in) is peeled away.
     if (any(lessThan(gl_FragCoord.xy, u_box.xy)) || any(greaterThanEqual(gl_FragCoord.xy, u_box.zw))) discard;
     float liquid_back = texelFetch(u_liquid_back, ivec2(gl_FragCoord.xy), 0).w;
     if (liquid_back > 0.0 && -v_view.z < liquid_back - BENEATH_TOLERANCE_M) discard;
+    // What the liquid lies on (a pool's floor and walls) is lit through its surface; what
+    // stands behind it across air (the table behind a stream) as in the opaque pass.
+    submerged = liquid_back > 0.0 && -v_view.z < liquid_back + SUBMERGED_M;
 #endif
 #if defined(SURFACE_CONTAINER)
     vec3 albedo = textureLod(u_texture, vec2(atan(v_body.y, v_body.x) / TAU, v_body.z) * u_tex_scale, 0.0).rgb;
@@ -230,9 +259,23 @@ void main() {
     ambient = v_sky.a;
     seen_wall = (1.0 - v_sky.a) * base * sky / PI;   // what the coat reflects where a wall is in the way
 #endif
-    vec3 radiance = base / PI * (sky + u_key_rgb * key);
+    float key_share = key;
+#if defined(BENEATH)
+    if (submerged) {
+#if defined(SURFACE_TABLE)
+        sky *= u_table_submerged;
+#else
+        sky = v_sky_wet;   // its walls lit by sky and key light included
+        seen_wall = vec3(0.0);
+#endif
+        // the key light refracted at the surface (its shadow map traced straight)
+        key_share = submerged_key(n) * (cos_key > 0.0 ? visible.x : key_visibility().x);
+    }
+#endif
+    vec3 radiance = base / PI * (sky + u_key_rgb * key_share);
     irradiance = vec4(sky + u_key_rgb * (cos_key * visible.y), 1.0);
-    if (u_f0 > 0.0) {
+    // a glaze under water reflects next to nothing (glass to water, not glass to air)
+    if (u_f0 > 0.0 && !submerged) {
         float cos_v = max(dot(n, to_eye), 0.0);
         float m = 1.0 - cos_v;
         float f = u_f0 + (max(1.0 - u_roughness, u_f0) - u_f0) * (m * m) * (m * m) * m;
@@ -353,7 +396,6 @@ uniform vec2 u_size;
 uniform float u_ior;
 uniform float u_reflectivity;  // Schlick F0 (REFLECTION is defined when it is > 0)
 uniform float u_reflection_step_m;  // the reflected ray's steps against the opaque distances
-uniform vec3 u_submerged;      // the share of its light a surface under the liquid keeps (lighting.submerged_share)
 uniform vec3 u_table_centre;   // view space: the table top's centre, its normal (up), its x and y axes
 uniform vec3 u_table_up;
 uniform vec3 u_table_x;
@@ -502,9 +544,6 @@ void main() {
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
-        // A surface the liquid lies on (a pool's floor) is lit through the liquid's
-        // surface, which reflects much of the light arriving low (lighting.submerged_share).
-        if (contained) refracted *= u_submerged;
         if (surface < 1.0) refracted = mix(env_radiance(u_view_to_world * t2, 0.0), refracted, surface);
     }
 #endif

@@ -61,3 +61,50 @@ def test_uniform_sky_lights_the_inside_by_its_open_share_and_one_bounce(renderer
         np.testing.assert_allclose(e, np.repeat(expected[:, None], 3, axis=1), rtol=1e-3)
     inside = occ.open < 0.5
     assert inside.any() and float(e[inside].max()) < 0.75 * math.pi * radiance  # darker than the open sky
+
+
+def test_under_a_level_liquid_an_open_floor_keeps_the_fresnel_transmission_of_a_uniform_sky(renderer):
+    # A square facing up, nothing in its way: under a uniform sky a level surface under
+    # water keeps the sky's Fresnel transmission, cosine-weighted (lighting.submerged_share),
+    # up to the 128 directions' grain; a square facing down keeps what comes from below.
+    from pourgen.render import lighting
+
+    dirs = occlusion.sphere_directions()
+    up = dirs[:, 2] > 0
+    uniform = np.full((64, 128, 3), 1.0)
+    expected = float(lighting.submerged_share(environments.environment_from_radiance("sky", uniform), 1.33)[0])
+    for z in (1.0, -1.0):
+        v = np.array([[-0.01, -0.01, 0.0], [0.01, -0.01, 0.0], [0.01, 0.01, 0.0], [-0.01, 0.01, 0.0]])
+        faces = np.array([[0, 1, 2], [0, 2, 3]]) if z > 0 else np.array([[0, 2, 1], [0, 3, 2]])
+        square = mesh_from_arrays(v.astype(np.float32), faces.astype(np.uint32), closed=False)
+        occ = occlusion.bake(renderer.ctx, renderer.progs["shadow"], square)
+        assert np.allclose(occ.normals[:, 2], z, atol=1e-5) and float(occ.open.min()) > 0.95
+        weights, walls = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
+        if z > 0:
+            share = weights[:, up].sum(axis=1) / occ.weights[:, up].sum(axis=1)
+            assert np.all(np.abs(share - expected) < 0.04), (share, expected)
+            assert float(walls.max()) < 0.05
+        else:
+            np.testing.assert_allclose(weights, occ.weights)
+
+
+def test_a_wall_facing_a_horizon_light_gets_none_of_it_under_the_liquid(renderer):
+    # The outer wall of the cup, facing sideways, lit by a band of sky just above the
+    # horizon: in air it gets a good part of it, under a level liquid surface next to
+    # nothing (the light meets the surface grazing and is reflected).
+    mesh = open_cylinder()
+    occ = occlusion.bake(renderer.ctx, renderer.progs["shadow"], mesh)
+    dirs = occlusion.sphere_directions()
+    weights, _ = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
+    low = (dirs[:, 2] > 0.0) & (dirs[:, 2] < 0.15)
+    outer = np.flatnonzero((np.hypot(occ.normals[:, 0], occ.normals[:, 1]) > 0.99)
+                           & (np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 1]) > R_M + WALL_M / 2))
+    dry = occ.weights[outer][:, low].sum(axis=1)
+    wet = weights[outer][:, low].sum(axis=1)
+    assert float(dry.min()) > 0.1
+    assert float((wet / dry).max()) < 0.2
+    # Light from high up loses little: a floor under a shallow pool is lit nearly as in air.
+    high = dirs[:, 2] > 0.8
+    floor = np.flatnonzero((np.abs(mesh.vertices[:, 2] - WALL_M) < 1e-6) & (occ.normals[:, 2] > 0.99))
+    keep = weights[floor][:, high].sum(axis=1) / np.maximum(occ.weights[floor][:, high].sum(axis=1), 1e-9)
+    assert float(np.median(keep)) > 0.9
