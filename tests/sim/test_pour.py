@@ -114,15 +114,21 @@ def test_complete_record_with_other_settings_is_refused_and_kept(tmp_path):
     assert {p.relative_to(path): p.read_bytes() for p in path.rglob("*") if p.is_file()} == before
 
 
-# (the tiny grid's pour sheds its first parcels at 2.6 s: the parcel run's checkpoint at
-# frame 80 holds parcels in flight)
+# (the tiny grid's pour sheds its first parcels near 2.6 s, the frame depending on how the
+# CPU's code rounds: the parcel run checkpoints at the first frame with parcels in flight
+# in the uninterrupted run, and is interrupted the frame after; checkpoint_every does not
+# change a record's bytes)
 @pytest.mark.parametrize("parcels,frames,every,crash", [
     ({}, 15, 5, 12),
-    ({"parcel_capacity": 4096, "parcel_stream": True}, 90, 40, 86),
+    ({"parcel_capacity": 4096, "parcel_stream": True}, 90, None, None),
 ], ids=["grid", "parcels"])
 def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch, parcels, frames, every, crash):
+    whole = sim("cup-bowl-f90-fast", tmp_path / "a", duration_s=frames / 30, checkpoint_every=every or 0, **parcels)
+    if every is None:
+        flying = [len(read_parcels_ply(whole / "parcels" / f"{k:05d}.ply")) for k in range(frames)]
+        every = next(k for k in range(2, frames - 2) if flying[k] > 0)
+        crash = every + 1
     kwargs = dict(duration_s=frames / 30, checkpoint_every=every, **parcels)
-    whole = sim("cup-bowl-f90-fast", tmp_path / "a", **kwargs)
 
     advance = pour._Run.advance_frame
 
@@ -148,9 +154,10 @@ def test_interrupted_run_resumes_to_identical_files(tmp_path, monkeypatch, parce
     assert files_a == files_b and len(files_a) == frames * (2 if parcels else 1) + 5  # (parcels/ too)
     for rel in files_a:
         a, b = (whole / rel).read_bytes(), (resumed / rel).read_bytes()
-        if rel.name == "meta.json":  # the wall time differs, nothing else
+        if rel.name == "meta.json":  # the wall time differs, and checkpoint_every as it was run; nothing else
             ma, mb = json.loads(a), json.loads(b)
             ma.pop("wall_time_s"), mb.pop("wall_time_s")
+            ma["config"].pop("checkpoint_every"), mb["config"].pop("checkpoint_every")
             assert ma == mb
         else:
             assert a == b, rel
