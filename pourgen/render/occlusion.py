@@ -136,21 +136,37 @@ def _bounced(occlusion: Occlusion, direct: np.ndarray, albedo) -> np.ndarray:
     return direct / (1.0 - np.asarray(albedo, np.float32) * (1.0 - occlusion.open)[:, None])
 
 
+def internal_reflectance(ior: float) -> float:
+    """The share of diffuse light from inside a liquid of index ``ior`` that its level
+    surface sends back down: 1 - (1 - r_e) / ior^2, r_e the cosine-weighted Schlick
+    reflectance of light arriving from the air (light beyond the critical angle is
+    reflected whole). For water 0.47: of what a pool's floor gives back upwards about half
+    returns to it."""
+    if ior <= 1.0:  # no surface to reflect at (Schlick's form would still reflect at grazing)
+        return 0.0
+    theta = (np.arange(2048) + 0.5) / 2048 * (math.pi / 2.0)
+    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    fresnel = f0 + (1.0 - f0) * (1.0 - np.cos(theta)) ** 5
+    r_e = float((fresnel * 2.0 * np.cos(theta) * np.sin(theta)).sum() * (math.pi / 2.0) / 2048)
+    return 1.0 - (1.0 - r_e) / ior**2
+
+
 def submerged_weights(occlusion: Occlusion, directions: np.ndarray, rotation: np.ndarray,
-                      ior: float) -> tuple[np.ndarray, np.ndarray]:
+                      ior: float) -> tuple[np.ndarray, np.ndarray, float]:
     """How the vertices lying under a level surface of a liquid of index ``ior`` are lit,
-    the container posed by ``rotation`` (3, 3, body -> world): (weights (V, K), walls (V,))
-    float32, :attr:`Occlusion.weights` under the liquid and the share (of pi) of the light
-    of walls that a vertex gets. Light from a direction w above the surface (world z > 0)
-    enters it with Schlick's Fresnel transmission T(w_z) and travels on along w' (refracted,
-    steeper); on a vertex of normal n it gives T (n . w') w_z / w'_z of what it gives a
-    surface facing it in air (the beam's cross-section narrows by w_z / w'_z; the radiance
-    gained in the denser medium cancels the solid angle it is squeezed into). Visibility is
-    the dry one (the path's bend at the surface is not traced). The walls in the way shine
-    as in air (:func:`sky_irradiance`'s one bounce), their light entering the same way, so
-    a wet wall in a tipped cup, which sees the sky only low through the opening, still
-    gets the light of the dry walls above the liquid; light from below the table's plane
-    is unchanged."""
+    the container posed by ``rotation`` (3, 3, body -> world): (weights (V, K), walls (V,)
+    float32, internal): :attr:`Occlusion.weights` under the liquid, the share (of pi) of
+    the light of walls that a vertex gets, and the liquid's :func:`internal_reflectance`.
+    Light from a direction w above the surface (world z > 0) enters it with Schlick's
+    Fresnel transmission T(w_z) and travels on along w' (refracted, steeper); on a vertex
+    of normal n it gives T (n . w') w_z / w'_z of what it gives a surface facing it in air
+    (the beam's cross-section narrows by w_z / w'_z; the radiance gained in the denser
+    medium cancels the solid angle it is squeezed into). Visibility is the dry one (the
+    path's bend at the surface is not traced). The walls in the way shine as in air
+    (:func:`sky_irradiance`'s one bounce), their light entering the same way, so a wet
+    wall in a tipped cup, which sees the sky only low through the opening, still gets the
+    light of the dry walls above the liquid; light from below the table's plane is
+    unchanged."""
     rotation = np.asarray(rotation, float)
     w = (np.asarray(directions, float) @ rotation.T).astype(np.float32)  # (K, 3) world
     n = occlusion.normals @ rotation.T.astype(np.float32)  # (V, 3) world
@@ -167,14 +183,18 @@ def submerged_weights(occlusion: Occlusion, directions: np.ndarray, rotation: np
     visible = np.where(facing > 1e-6, occlusion.weights / np.maximum(facing * d_omega, 1e-12), 0.0)
     wet = np.where(up[None, :], np.maximum(n @ bent.T, 0.0) * gain[None, :], facing) * (facing > 1e-6) * d_omega
     walls = ((1.0 - visible) * wet).sum(axis=1) / math.pi
-    return (visible * wet).astype(np.float32), walls.astype(np.float32)
+    return (visible * wet).astype(np.float32), walls.astype(np.float32), internal_reflectance(ior)
 
 
 def submerged_irradiance(occlusion: Occlusion, wet: tuple[np.ndarray, np.ndarray], dry: np.ndarray,
                          directions: np.ndarray, rotation: np.ndarray, env, world_to_env: np.ndarray,
                          below_radiance: np.ndarray, albedo: float) -> np.ndarray:
     """:func:`sky_irradiance` under the liquid, from :func:`submerged_weights` ``wet`` and
-    the irradiance in air ``dry`` (V, 3) (what lights the walls in the way)."""
-    weights, walls = wet
+    the irradiance in air ``dry`` (V, 3) (what lights the walls in the way). What the
+    surface gives back upwards, the liquid's surface partly returns (internal
+    reflection, beyond the critical angle whole): E / (1 - albedo R_internal), as the
+    walls' bounce in air."""
+    weights, walls, internal = wet
     direct = weights @ _radiance(directions, rotation, env, world_to_env, below_radiance)
-    return direct + np.asarray(albedo, np.float32) * walls[:, None] * dry
+    albedo = np.asarray(albedo, np.float32)
+    return (direct + albedo * walls[:, None] * dry) / (1.0 - albedo * internal)

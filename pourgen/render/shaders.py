@@ -544,6 +544,10 @@ void main() {
         bool on_screen = all(greaterThanEqual(uv, vec2(0.0))) && all(lessThanEqual(uv, vec2(1.0)));
         float surface = on_screen ? seen.a : 0.0;   // 0: the environment itself
         refracted = radiance_of(seen.rgb);
+        // A surface the liquid lies on shines inside it: radiance over n^2 is what a ray
+        // keeps across a surface, so seen from the air it is 1 / n^2 as bright as its
+        // light gives it in the liquid (lit through the surface in the beneath pass).
+        if (contained) refracted /= u_ior * u_ior;
         if (surface < 1.0) refracted = mix(env_radiance(u_view_to_world * t2, 0.0), refracted, surface);
     }
 #endif

@@ -79,7 +79,7 @@ def test_under_a_level_liquid_an_open_floor_keeps_the_fresnel_transmission_of_a_
         square = mesh_from_arrays(v.astype(np.float32), faces.astype(np.uint32), closed=False)
         occ = occlusion.bake(renderer.ctx, renderer.progs["shadow"], square)
         assert np.allclose(occ.normals[:, 2], z, atol=1e-5) and float(occ.open.min()) > 0.95
-        weights, walls = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
+        weights, walls, _ = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
         if z > 0:
             share = weights[:, up].sum(axis=1) / occ.weights[:, up].sum(axis=1)
             assert np.all(np.abs(share - expected) < 0.04), (share, expected)
@@ -95,7 +95,7 @@ def test_a_wall_facing_a_horizon_light_gets_none_of_it_under_the_liquid(renderer
     mesh = open_cylinder()
     occ = occlusion.bake(renderer.ctx, renderer.progs["shadow"], mesh)
     dirs = occlusion.sphere_directions()
-    weights, _ = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
+    weights, _, _ = occlusion.submerged_weights(occ, dirs, np.eye(3), 1.33)
     low = (dirs[:, 2] > 0.0) & (dirs[:, 2] < 0.15)
     outer = np.flatnonzero((np.hypot(occ.normals[:, 0], occ.normals[:, 1]) > 0.99)
                            & (np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 1]) > R_M + WALL_M / 2))
@@ -108,3 +108,12 @@ def test_a_wall_facing_a_horizon_light_gets_none_of_it_under_the_liquid(renderer
     floor = np.flatnonzero((np.abs(mesh.vertices[:, 2] - WALL_M) < 1e-6) & (occ.normals[:, 2] > 0.99))
     keep = weights[floor][:, high].sum(axis=1) / np.maximum(occ.weights[floor][:, high].sum(axis=1), 1e-9)
     assert float(np.median(keep)) > 0.9
+
+
+def test_a_level_water_surface_returns_about_half_the_diffuse_light_from_below():
+    # 1 - (1 - r_e) / n^2 with r_e the diffuse reflectance from the air (about 0.066 for
+    # water): 0.47; a denser liquid returns more (its critical angle is smaller), none at n = 1.
+    water = occlusion.internal_reflectance(1.33)
+    assert 0.44 < water < 0.50
+    assert occlusion.internal_reflectance(1.5) > water > occlusion.internal_reflectance(1.1)
+    assert abs(occlusion.internal_reflectance(1.0)) < 1e-9
