@@ -82,3 +82,63 @@ def test_submerged_share_is_the_fresnel_transmission_of_the_sky_it_comes_from():
     horizon = np.zeros((rows, 8, 3))
     horizon[rows // 2 - 1] = 1.0  # the last row above the horizon
     assert lighting.submerged_share(Env(horizon), 1.33).max() < 0.03
+
+
+def _radiance(display: np.ndarray, exposure: float) -> np.ndarray:
+    """The radiance a display value (0-255) stands for (lighting.tone_map inverted)."""
+    grid = np.geomspace(1e-4, 50.0, 20000)
+    shown = lighting.tone_map(grid[:, None], exposure)[:, 0] * 255.0
+    return np.interp(np.asarray(display, float), shown, grid)
+
+
+def test_a_pool_floor_seen_from_above_is_lit_through_the_surface_and_seen_at_one_over_n_squared(renderer):
+    """A 1 cm pool on a cup's grey floor under a uniform sky (no main light), seen from
+    straight above: the floor under it shows its light under the water's surface
+    (occlusion.submerged_irradiance at the floor's centre, the surface's internal
+    reflection included) over n^2 (radiance over n^2 is what a ray keeps across the
+    surface), through the surface's Fresnel transmission, plus the sky it reflects;
+    without liquid the same floor shows its light in air."""
+    from pourgen.render import occlusion
+    from pourgen.render.renderer import MATT
+
+    grey = np.full((4, 4, 3), 128, np.uint8)
+    renderer.clear_containers()
+    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
+    renderer.set_texture(Texture.TABLE, grey)
+    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
+    renderer.set_light()
+    pool = trimesh.creation.cylinder(0.034, 0.01, sections=48)
+    pool.apply_translation([0.0, 0.0, 0.004 + 0.005])
+    pool = mesh_from_arrays(pool.vertices, pool.faces, closed=True)
+    ior, f0 = 1.33, 0.02
+    try:
+        renderer.set_container("pourer", cup(height_m=0.04), grey, VISIBLE_POURER, material=MATT)
+        camera = Camera(W, H, 30.0, look_at(np.array([0.0, -0.001, 0.35]), np.array([0.0, 0.0, 0.0])))
+        wet = renderer.render(camera, {"pourer": np.eye(4)}, pool, LiquidShading(ior, f0, False), 2.0)
+        dry = renderer.render(camera, {"pourer": np.eye(4)}, None, LiquidShading(ior, f0, False), 2.0)
+        c = renderer.containers["pourer"]
+        exposure = float(renderer.env.exposure * renderer.exposure_gain)
+        dirs, below = renderer.sky_directions, lighting.table_radiance(renderer.env, renderer.table_albedo)
+        args = (dirs, np.eye(3), renderer.env, renderer.env_rotation.T, below, c.albedo)
+        e_dry = occlusion.sky_irradiance(c.occlusion, *args)
+        wet_weights = occlusion.submerged_weights(c.occlusion, dirs, np.eye(3), ior)
+        e_wet = occlusion.submerged_irradiance(c.occlusion, wet_weights, e_dry, *args)
+        v = c.occlusion.normals
+    finally:
+        renderer.clear_containers()
+    mesh = cup(height_m=0.04)
+    centre = int(np.flatnonzero((np.hypot(mesh.vertices[:, 0], mesh.vertices[:, 1]) < 1e-6)
+                                & (np.abs(mesh.vertices[:, 2] - 0.004) < 1e-6) & (v[:, 2] > 0.99))[0])
+    albedo = float(c.albedo[0])
+    # the floor's centre is the image's centre (the camera looks straight down at it)
+    y, x = H // 2, W // 2
+    assert wet.labels[y, x, 3] == VISIBLE_LIQUID and dry.labels[y, x, 3] == VISIBLE_POURER
+    seen_dry = _radiance(dry.rgb[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(axis=0), exposure)
+    seen_wet = _radiance(wet.rgb[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(axis=0), exposure)
+    np.testing.assert_allclose(seen_dry, albedo / np.pi * e_dry[centre], rtol=0.05)
+    expected = (1.0 - f0) * albedo / np.pi * e_wet[centre] / ior**2 + f0 * 1.0
+    np.testing.assert_allclose(seen_wet, expected, rtol=0.06)
+    # under the water the floor reads three quarters of its dry light: it gains by the
+    # surface's internal reflection and loses the surface's Fresnel share and 1 / n^2
+    # (without that, 1.3x its dry light)
+    assert 0.6 < float((seen_wet / seen_dry).max()) < 0.9
