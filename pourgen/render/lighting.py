@@ -81,6 +81,13 @@ def contacts(footprints) -> np.ndarray:
     return out
 
 
+def schlick_reflectance(cos, ior: float):
+    """Schlick's Fresnel reflectance of light meeting a surface of index ``ior`` (from the
+    air) at ``cos`` (scalar or array) to its normal: F0 + (1 - F0) (1 - cos)^5, F0 of the IOR."""
+    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
+    return f0 + (1.0 - f0) * (1.0 - cos) ** 5
+
+
 def submerged_share(env, ior: float) -> np.ndarray:
     """(3,) the share of the environment's light a level surface keeps under a level
     liquid surface of index ``ior``: the upper hemisphere's irradiance with each
@@ -93,10 +100,9 @@ def submerged_share(env, ior: float) -> np.ndarray:
     theta = (np.arange(h) + 0.5) / h * math.pi  # from the zenith, row by row
     upper = theta < math.pi / 2.0
     cos = np.cos(theta[upper])
-    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
-    transmitted = 1.0 - (f0 + (1.0 - f0) * (1.0 - cos) ** 5)
+    transmitted = 1.0 - schlick_reflectance(cos, ior)
     weight = cos * np.sin(theta[upper])  # cos theta dOmega per row (the row's width cancels)
     rows = radiance[upper].mean(axis=1)  # (rows, 3) mean radiance per row
     dry = (rows * weight[:, None]).sum(axis=0)
     wet = (rows * (weight * transmitted)[:, None]).sum(axis=0)
-    return np.where(dry > 0.0, wet / np.maximum(dry, 1e-30), 1.0 - f0)
+    return np.where(dry > 0.0, wet / np.maximum(dry, 1e-30), 1.0 - schlick_reflectance(1.0, ior))

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pourgen.render.camera import look_at, rigid_inverse
+from pourgen.render.lighting import schlick_reflectance
 from pourgen.render.meshes import MeshData
 
 DIRECTIONS = 128  # cells of 0.1 sr, about 20 degrees across
@@ -145,8 +146,7 @@ def internal_reflectance(ior: float) -> float:
     if ior <= 1.0:  # no surface to reflect at (Schlick's form would still reflect at grazing)
         return 0.0
     theta = (np.arange(2048) + 0.5) / 2048 * (math.pi / 2.0)
-    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
-    fresnel = f0 + (1.0 - f0) * (1.0 - np.cos(theta)) ** 5
+    fresnel = schlick_reflectance(np.cos(theta), ior)
     r_e = float((fresnel * 2.0 * np.cos(theta) * np.sin(theta)).sum() * (math.pi / 2.0) / 2048)
     return 1.0 - (1.0 - r_e) / ior**2
 
@@ -171,9 +171,8 @@ def submerged_weights(occlusion: Occlusion, directions: np.ndarray, rotation: np
     w = (np.asarray(directions, float) @ rotation.T).astype(np.float32)  # (K, 3) world
     n = occlusion.normals @ rotation.T.astype(np.float32)  # (V, 3) world
     up = w[:, 2] > 0.0
-    f0 = ((ior - 1.0) / (ior + 1.0)) ** 2
     cos = np.clip(w[:, 2], 0.0, 1.0)
-    transmitted = 1.0 - (f0 + (1.0 - f0) * (1.0 - cos) ** 5)
+    transmitted = 1.0 - schlick_reflectance(cos, ior)
     bent = w.copy()
     bent[:, :2] /= ior
     bent[:, 2] = np.sqrt(np.maximum(1.0 - (bent[:, :2] ** 2).sum(axis=1), 0.0))

@@ -48,3 +48,19 @@ def two_cups_on_a_table(renderer) -> None:
     renderer.set_container("target", cup(0.06, 0.004, 0.06), checker(seed=2), VISIBLE_TARGET)
     renderer.set_texture(Texture.TABLE, checker(seed=3))
     renderer.set_environment_radiance("checker", srgb_to_linear(checker(32, seed=4)))
+
+
+def uniform_sky_pool(renderer, depth_m: float):
+    """The session renderer emptied and lit by a uniform sky of radiance 1 (no main light),
+    over a grey table with nothing passing behind; returns a closed pool ``depth_m`` deep
+    standing on the floor of :func:`cup` (inside its wall)."""
+    from pourgen.render.gpu import Texture
+
+    renderer.clear_containers()
+    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
+    renderer.set_texture(Texture.TABLE, np.full((4, 4, 3), 128, np.uint8))
+    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
+    renderer.set_light()
+    pool = trimesh.creation.cylinder(0.034, depth_m, sections=48)
+    pool.apply_translation([0.0, 0.0, 0.004 + depth_m / 2])  # on the cup's bottom (4 mm thick)
+    return mesh_from_arrays(pool.vertices, pool.faces, closed=True)

@@ -85,22 +85,11 @@ def test_milk_white_coffee_dark_and_thin_at_the_edge_juice_tinted(scene):
 def test_milk_deep_in_a_cup_is_lit_as_the_cups_inside_not_as_the_open_sky(renderer):
     """The same pool of milk (2 cm deep) at the bottom of a 10 cm cup and on the open table:
     in the cup its walls hide most of the sky, so the light it scatters back is less."""
-    from render_fixtures import cup
+    from render_fixtures import cup, uniform_sky_pool
 
     from pourgen.records import VISIBLE_LIQUID, VISIBLE_POURER
-    from pourgen.render.gpu import Texture
-    from pourgen.render.meshes import mesh_from_arrays
 
-    renderer.clear_containers()
-    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
-    renderer.set_texture(Texture.TABLE, np.full((4, 4, 3), 128, np.uint8))
-    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
-    renderer.set_light()
-    import trimesh
-
-    pool = trimesh.creation.cylinder(0.034, 0.02, sections=48)
-    pool.apply_translation([0.0, 0.0, 0.004 + 0.01])  # on the cup's bottom, inside its wall
-    pool = mesh_from_arrays(pool.vertices, pool.faces, closed=True)
+    pool = uniform_sky_pool(renderer, 0.02)
     camera = Camera(W, H, 40.0, look_at(np.array([0.0, -0.12, 0.35]), np.array([0.0, 0.0, 0.01])))
     milk = _shading("milk")
     renderer.set_container("pourer", cup(), np.full((4, 4, 3), 128, np.uint8), VISIBLE_POURER)

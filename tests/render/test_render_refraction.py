@@ -5,14 +5,11 @@ shows the floor it lies on (the refracted rays bend down to it, behind the rim).
 from __future__ import annotations
 
 import numpy as np
-import trimesh
-from render_fixtures import cup
+from render_fixtures import cup, uniform_sky_pool
 
 from pourgen.records import VISIBLE_LIQUID, VISIBLE_POURER
 from pourgen.render import lighting
 from pourgen.render.camera import Camera, look_at
-from pourgen.render.gpu import Texture
-from pourgen.render.meshes import mesh_from_arrays
 from pourgen.render.renderer import LiquidShading
 
 W, H = 160, 120
@@ -27,14 +24,7 @@ def test_a_pool_behind_the_near_rim_is_read_from_the_floor_it_lies_on(renderer):
     where the cup's near wall hides the pool, the layer refraction reads lies at the
     pool's back surface (the floor), where the opaque pass has the wall; where there is
     no liquid it is the opaque pass itself. It is drawn only in a box around the liquid."""
-    renderer.clear_containers()
-    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
-    renderer.set_texture(Texture.TABLE, np.full((4, 4, 3), 128, np.uint8))
-    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
-    renderer.set_light()
-    pool = trimesh.creation.cylinder(0.034, 0.01, sections=48)
-    pool.apply_translation([0.0, 0.0, 0.004 + 0.005])  # on the cup's bottom, inside its wall
-    pool = mesh_from_arrays(pool.vertices, pool.faces, closed=True)
+    pool = uniform_sky_pool(renderer, 0.01)
     renderer.set_container("pourer", cup(height_m=0.04), np.full((4, 4, 3), 128, np.uint8), VISIBLE_POURER)
     camera = Camera(W, H, 30.0, look_at(np.array([0.0, -0.3, 0.04 + 0.26 * np.tan(np.radians(30))]),
                                         np.array([0.0, 0.0, 0.015])))
@@ -102,14 +92,7 @@ def test_a_pool_floor_seen_from_above_is_lit_through_the_surface_and_seen_at_one
     from pourgen.render.renderer import MATT
 
     grey = np.full((4, 4, 3), 128, np.uint8)
-    renderer.clear_containers()
-    renderer.set_environment_radiance("uniform-sky", np.full((16, 32, 3), 1.0, np.float32))
-    renderer.set_texture(Texture.TABLE, grey)
-    renderer.set_backdrop_overlay(np.zeros((4, 4, 4), np.uint8))
-    renderer.set_light()
-    pool = trimesh.creation.cylinder(0.034, 0.01, sections=48)
-    pool.apply_translation([0.0, 0.0, 0.004 + 0.005])
-    pool = mesh_from_arrays(pool.vertices, pool.faces, closed=True)
+    pool = uniform_sky_pool(renderer, 0.01)
     ior, f0 = 1.33, 0.02
     try:
         renderer.set_container("pourer", cup(height_m=0.04), grey, VISIBLE_POURER, material=MATT)
